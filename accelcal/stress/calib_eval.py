@@ -141,6 +141,17 @@ def one_thread():
         torch.set_num_threads(before)
 
 
+# Relative cost of one trainer on the same data (measured on the benchmark sweep: an LM
+# cell takes 5-50x a linear one); only the ORDER of the cells depends on it, never a number.
+TRAINER_COST = {"none": 0.05, "linear": 0.1, "lm": 1.0, "gn": 1.0, "gd": 3.0, "adam": 3.0}
+
+
+def cost(cell: dict, settings: dict) -> float:
+    """Expected relative cost of a cell: trainer weight x rows trained on (x drives)."""
+    n_train = len(cell["train_scenarios"]) if cell["protocol"] == "cross-scenario" else 1
+    return TRAINER_COST.get(cell["trainer"], 1.0) * settings["duration"] * n_train
+
+
 def build_drive(scenario: str, seed: int, settings: dict, options: dict, cache_dir) -> None:
     """Phase 1: reference path + truth of (scenario, seed) into the cache (the sensor part is cheap)."""
     from sim.pipeline import generate_drive

@@ -31,6 +31,12 @@ pending cells into the content-addressed cache, one task per distinct key, so no
 two workers ever build the same entry at once and each is simulated once per
 sweep; phase 2 evaluates the cells, which then read the cache.
 
+Order: cells are submitted longest first when the evaluator offers ``cost(cell,
+settings)`` (longest-processing-time-first scheduling, Graham 1969: the last cells
+to start are the short ones, so no worker idles for long at the end while another
+finishes a long cell). Numbers never depend on the order; the store is keyed by
+cell id and the summary sorts by the spec's order.
+
 Records are appended by this (the driver) process as cells finish; a killed sweep
 loses only the cells in flight, and ``resume=True`` runs only the missing ones.
 """
@@ -350,6 +356,9 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int = 1, back
             t_cells = time.perf_counter()
             tasks = [{"evaluator": spec.evaluator, "cell": c.to_dict(), "settings": settings, "options": options,
                       "cache_dir": cache_dir} for c in pending]
+            cost = getattr(ev, "cost", None)
+            if callable(cost):
+                tasks.sort(key=lambda t: -cost(t["cell"], settings))   # stable: ties keep the spec order
             n = 0
             for task, rec in backend_obj.map(execute, tasks):
                 store.append(rec)
@@ -360,11 +369,14 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int = 1, back
                 wall = rec.get("wall_s")
                 log(f"stress: [{outcome.skipped + n}/{len(cells)}] {c['scenario']} {c['label']} seed {c['seed']} "
                     f"{c['trainer']} {c['protocol']}: {what}" + (f" ({wall:.1f} s)" if wall is not None else ""))
+            t_last = time.perf_counter()
         finally:
             backend_obj.close()
         t_end = time.perf_counter()
-        outcome.timings = {"build_s": t_cells - t_start, "build_task_s": build_s, "cells_s": t_end - t_cells,
-                           "wall_s": t_end - t_start}
+        # cells_s: from the first cell submitted to the last result stored; the pool's start-up
+        # (in build_s) and shut-down (shutdown_s) are once per sweep, not per cell
+        outcome.timings = {"build_s": t_cells - t_start, "build_task_s": build_s, "cells_s": t_last - t_cells,
+                           "shutdown_s": t_end - t_last, "wall_s": t_end - t_start}
     finally:
         store.close()
     return outcome
