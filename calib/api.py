@@ -137,16 +137,20 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
     seed : seeds the initial weights and the white-noise input of the ``paper`` features.
     hidden : hidden-layer sizes (tanh); the output layer is linear. For 3-axis calibration of a
         highway drive, ``features="taps", hidden=(3,)`` is the measured choice (train on one drive,
-        test on another drive of the same unit: LM at 0.5-0.95x the oracle floor on x and y and
-        below the linear calibration, tests/test_calib.py, slow); 10 hidden units overfit there.
+        test on another drive of the same unit, dynamic truth: LM at 0.83-0.97x the oracle floor
+        and 0.84-0.94x the linear calibration's RMSE on x, y and z, tests/test_calib.py, slow);
+        10 hidden units overfit there.
     options : per-trainer option overrides, e.g. ``{"lm": {"damping": "marquardt"}}`` or
         ``{"lm": {"regularization": "bayes"}}`` (trainbr-style; with ``skip`` the prior is the
         linear calibration, :func:`prior_weights`).
     p0 : explicit initial weights (overrides ``seed`` for the initialization).
-    skip : direct input-to-output connections, initialized to the least-squares linear calibration
-        on the current raw samples (:func:`calib.network.init_output_lsq`), so training starts
-        from the classical calibration. Default: on, except for the ``paper`` features, which use the paper's
-        plain network and Nguyen-Widrow initialization.
+    skip : a residual network on a linear calibration: direct input-to-output connections set to
+        the least-squares linear fit on all inputs (:func:`calib.network.init_output_lsq`; with
+        delayed taps, a linear FIR calibration) and held fixed, plus hidden units that see the
+        inputs clipped to the training envelope and learn only the nonlinear remainder
+        (:class:`calib.network.MLP` ``fixed_skip``, ``clamp``). Outside the training envelope
+        the output extrapolates linearly. Default: on, except for the ``paper`` features, which
+        use the paper's plain network and Nguyen-Widrow initialization.
     """
     t_start = time.perf_counter()
     trainers = parse_trainers(trainers)
@@ -181,7 +185,11 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
     n_out = len(axes)
     if skip is None:
         skip = spec.name != "paper"
-    net = MLP((spec.n_inputs, *hidden, n_out), skip=bool(skip))
+    # With skip connections the network is a residual one on a linear calibration: the skip
+    # part is the least-squares linear fit on all inputs, held fixed, and carries the
+    # extrapolation; the hidden units, held to the training envelope, model what is left
+    # (calib.network.MLP, ``clamp`` and ``fixed_skip``).
+    net = MLP((spec.n_inputs, *hidden, n_out), skip=bool(skip), clamp=bool(skip), fixed_skip=bool(skip))
     n_train = len(tr["t"])
     need = net.n_params if any(t in NETWORK_TRAINERS for t in trainers) else 4 * n_out
     if n_train * n_out < need:
@@ -201,8 +209,7 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
     if p0 is None:
         p0 = init_weights(net, torch.Generator().manual_seed(int(seed)))
         if net.skip:
-            cur = [c.startswith("a_raw_") and c.endswith("(k)") for c in spec.columns]
-            p0 = init_output_lsq(net, p0, train_problem.X, train_problem.T, cur if any(cur) else None)
+            p0 = init_output_lsq(net, p0, train_problem.X, train_problem.T)
     elif tuple(p0.shape) != (net.n_params,):
         raise BadInput(f"initial weights have shape {tuple(p0.shape)}, expected ({net.n_params},)", field="p0")
 
@@ -222,7 +229,8 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
             params = res.params.detach().cpu().numpy().astype(np.float64)
             if not np.isfinite(params).all():
                 raise RuntimeError(f"trainer {name!r} returned non-finite weights")
-            model = CalibrationModel(kind="mlp", trainer=name, sizes=net.sizes, skip=net.skip, params=params, x_norm=x_norm,
+            model = CalibrationModel(kind="mlp", trainer=name, sizes=net.sizes, skip=net.skip, clamp=net.clamp,
+                                     params=params, x_norm=x_norm,
                                      y_norm=y_norm, record=res.record, stop_reason=res.stop_reason,
                                      iterations=res.iterations, best_iteration=res.best_iteration,
                                      info={"options": res.info.get("options"),

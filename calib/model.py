@@ -42,6 +42,7 @@ class CalibrationModel:
     reference: str
     sizes: tuple[int, ...] = ()
     skip: bool = False
+    clamp: bool = False
     params: np.ndarray = field(default_factory=lambda: np.zeros(0))
     x_norm: MinMax | None = None
     y_norm: MinMax | None = None
@@ -77,7 +78,7 @@ class CalibrationModel:
 
     def predict_features(self, X: np.ndarray) -> np.ndarray:
         """Network output for raw (un-normalized) feature rows ``X``."""
-        net = MLP(tuple(self.sizes), skip=self.skip)
+        net = MLP(tuple(self.sizes), skip=self.skip, clamp=self.clamp)
         Z = torch.as_tensor(self.x_norm.forward(X), dtype=torch.float64)
         p = torch.as_tensor(self.params, dtype=torch.float64)
         with torch.no_grad():
@@ -92,6 +93,7 @@ class CalibrationModel:
         return {"format": FORMAT, "format_version": FORMAT_VERSION, "software_version": self.version,
                 "kind": self.kind, "trainer": self.trainer, "axes": list(self.axes),
                 "feature_spec": self.feature_spec, "reference": self.reference, "sizes": list(self.sizes), "skip": bool(self.skip),
+                "clamp": bool(self.clamp),
                 "record": self.record, "stop_reason": self.stop_reason, "iterations": int(self.iterations),
                 "best_iteration": int(self.best_iteration), "info": self.info}
 
@@ -154,14 +156,14 @@ class CalibrationModel:
         spec = FeatureSpec.from_dict(meta.get("feature_spec") or {})
         model = cls(kind=kind, trainer=str(meta.get("trainer")), axes=m_axes, feature_spec=spec.to_dict(),
                     reference=str(meta.get("reference")), sizes=tuple(int(s) for s in meta.get("sizes") or ()),
-                    skip=bool(meta.get("skip", False)),
+                    skip=bool(meta.get("skip", False)), clamp=bool(meta.get("clamp", False)),
                     params=arrays["params"].astype(np.float64), coef=arrays["coef"].astype(np.float64),
                     record=list(meta.get("record") or []), stop_reason=meta.get("stop_reason"),
                     iterations=int(meta.get("iterations") or 0), best_iteration=int(meta.get("best_iteration") or 0),
                     info=dict(meta.get("info") or {}), version=str(meta.get("software_version")))
         if kind == "mlp":
             try:
-                net = MLP(model.sizes, skip=model.skip)
+                net = MLP(model.sizes, skip=model.skip, clamp=model.clamp)
             except ValueError as exc:
                 raise BadInput(f"'sizes' {list(model.sizes)}: {exc}", source=where) from None
             if net.n_in != spec.n_inputs or net.n_out != len(m_axes):

@@ -27,10 +27,30 @@ class MLP:
     network then contains the linear calibration as a special case and the
     hidden units only have to model what is nonlinear. ``S`` (n_out, n_in) is
     stored after the last layer's bias.
+
+    ``clamp=True`` feeds the first hidden layer clip(x, -1, 1) instead of x, while the skip
+    path keeps x: inputs are normalized to [-1, 1] on the training rows, so training is
+    unchanged, but outside the training envelope the tanh units hold the correction they
+    learned at its edge and the output extrapolates along the linear (skip) part. Without
+    it, a test drive with larger accelerations than the training drive (a harder manoeuvre,
+    a rougher road) sends saturating units into regions no data constrained: measured on
+    highway z, dynamic truth, 5 % of the test rows beyond the envelope (up to 7.7x).
+
+    ``fixed_skip=True`` holds ``S`` at its initial value (the Jacobian columns and autograd
+    gradients of ``S`` are zero, so every trainer leaves it alone: LM and Gauss-Newton steps
+    are zero along it, the Bayesian gamma does not count it). With ``S`` and the output bias
+    set to the least-squares linear fit (:func:`init_output_lsq`) the network is a residual
+    one: the linear part is identified in closed form and the hidden units model only what is
+    nonlinear. When ``S`` is trained jointly, tanh units in their linear range trade places
+    with it (the split is not identifiable) and the learned linear part, which is what
+    extrapolates, drifts: measured on highway z with a 7.7x excursion, LM test RMSE 15x the
+    linear calibration's with a trained ``S`` and the envelope clamp, 0.84-0.90x with a fixed one.
     """
 
     sizes: tuple[int, ...]
     skip: bool = False
+    clamp: bool = False
+    fixed_skip: bool = False
 
     def __post_init__(self):
         if len(self.sizes) < 2 or any(int(s) < 1 for s in self.sizes):
@@ -56,6 +76,11 @@ class MLP:
         k = self.n_layer_params
         return p[k:k + self.n_out * self.n_in].view(self.n_out, self.n_in) if self.skip else None
 
+    def _trained_skip(self, p: torch.Tensor) -> torch.Tensor:
+        """S as the trainers see it: detached (no autograd gradient) with ``fixed_skip``."""
+        S = self.skip_weights(p)
+        return S.detach() if self.fixed_skip else S
+
     def unpack(self, p: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """Views ``[(W_1, b_1), ...]`` into the flat vector ``p``."""
         out, k = [], 0
@@ -70,13 +95,13 @@ class MLP:
     def forward(self, p: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """Network output (n, n_out) for inputs ``x`` (n, n_in)."""
         layers = self.unpack(p)
-        h = x
+        h = self._envelope(x)
         for W, b in layers[:-1]:
             h = torch.tanh(torch.addmm(b, h, W.T))
         W, b = layers[-1]
         y = torch.addmm(b, h, W.T)
         if self.skip:
-            y = y.addmm_(x, self.skip_weights(p).T)
+            y = y.addmm_(x, self._trained_skip(p).T)
         return y
 
     def forward_jacobian(self, p: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -101,18 +126,23 @@ class MLP:
         hs, yT = self.activations_t(p, x.T.contiguous())
         return yT.T, self.jacobian_t(p, hs)
 
+    def _envelope(self, x: torch.Tensor) -> torch.Tensor:
+        """What the first hidden layer sees: x, or clip(x, -1, 1) with ``clamp``."""
+        return x.clamp(-1.0, 1.0) if (self.clamp and len(self.sizes) > 2) else x
+
     def activations_t(self, p: torch.Tensor, xT: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor]:
-        """Forward pass in the (units, samples) layout: ``([xT, h_1T, ...], yT)``."""
+        """Forward pass in the (units, samples) layout: ``([xT, h_1T, ...], yT)`` (``xT`` as given,
+        before the ``clamp`` envelope)."""
         layers = self.unpack(p)
-        hT = xT
-        hs = [hT]
+        hT = self._envelope(xT)
+        hs = [xT]
         for W, b in layers[:-1]:
             hT = torch.tanh(torch.addmm(b[:, None], W, hT))
             hs.append(hT)
         W_L, b_L = layers[-1]
         yT = torch.addmm(b_L[:, None], W_L, hT)
         if self.skip:
-            yT = yT.addmm_(self.skip_weights(p), xT)
+            yT = yT.addmm_(self._trained_skip(p), xT)
         return hs, yT
 
     def jacobian_t(self, p: torch.Tensor, hs: list[torch.Tensor], out: torch.Tensor | None = None) -> torch.Tensor:
@@ -146,6 +176,7 @@ class MLP:
             JT[kL + j * n_prev:kL + (j + 1) * n_prev, :, j].copy_(hT)
             JT[kL + n_out * n_prev + j, :, j].fill_(1.0)
         # Hidden layers, from the last one back; DT[j] = (units, c) sensitivities of output j.
+        ins = [self._envelope(x)] + hs[1:]     # the input each hidden layer saw
         dtanh = [None] + [1.0 - hl * hl for hl in hs[1:]]
         DT = [W_L[j][:, None] * dtanh[-1] for j in range(n_out)] if len(layers) > 1 else []
         for l in range(len(layers) - 2, -1, -1):
@@ -157,12 +188,12 @@ class MLP:
             blockW = JT[kl:kl + o * i].view(o, i, c, n_out)
             for j in range(n_out):
                 for b in range(i):
-                    torch.mul(DT[j], hs[l][b][None, :], out=blockW[:, b, :, j])
+                    torch.mul(DT[j], ins[l][b][None, :], out=blockW[:, b, :, j])
                 JT[kl + o * i:kl + o * i + o, :, j].copy_(DT[j])
         if self.skip:
             kS, n_in = self.n_layer_params, self.n_in
             JT[kS:].zero_()
-            for j in range(n_out):
+            for j in range(n_out if not self.fixed_skip else 0):
                 JT[kS + j * n_in:kS + (j + 1) * n_in, :, j].copy_(hs[0])
         return JT.view(self.n_params, c * n_out)
 
@@ -197,11 +228,11 @@ def init_output_lsq(net: MLP, p: torch.Tensor, X: torch.Tensor, T: torch.Tensor,
     """Keep the hidden layers of ``p``; set the output layer by linear least squares.
 
     With ``skip=True``: hidden-to-output weights W_L = 0 and (b_L, S) = the least-squares
-    fit of T on [1, X[:, columns]] (other skip weights 0), so training starts exactly at a
-    linear calibration -- with ``columns`` = the current raw samples, the classical
-    bias + scale + misalignment one -- and the trainer switches on the hidden units and
-    the other inputs only where they help (validation early stopping keeps the start if
-    nothing does). Without skip: (W_L, b_L) = the least-squares fit
+    fit of T on [1, X[:, columns]] (other skip weights 0; default: all inputs), so training
+    starts exactly at a linear calibration -- with ``columns`` = the current raw samples, the
+    classical bias + scale + misalignment one; with delayed taps, a linear FIR one -- and the
+    trainer switches on the hidden units only where they help (validation early stopping
+    keeps the start if nothing does). Without skip: (W_L, b_L) = the least-squares fit
     of T on the hidden features (the exact optimum for the given hidden layers).
     """
     layers = net.unpack(p)
@@ -210,7 +241,7 @@ def init_output_lsq(net: MLP, p: torch.Tensor, X: torch.Tensor, T: torch.Tensor,
     if net.skip:
         A = torch.cat([ones, X[:, sel]], dim=1)
     else:
-        h = X
+        h = net._envelope(X)
         for W, b in layers[:-1]:
             h = torch.tanh(torch.addmm(b, h, W.T))
         A = torch.cat([h, ones], dim=1)

@@ -195,15 +195,16 @@ def test_device_and_float64(drive):
 @pytest.mark.parametrize("preset", ["automotive", "consumer"])
 def test_lm_on_highway_drives_reaches_oracle_floor_and_beats_linear(preset):
     """Issue 6 'done when', measured protocol: train on one highway drive, test on ANOTHER drive
-    of the same unit (generate_drive(seed=1, unit_seed=7)), truth reference, 3-axis, ``taps``
-    features, 3 hidden units. x and y only: with the kinematic truth the highway's specific
-    force on z is the constant g, which both LM and the linear calibration reproduce exactly."""
+    of the same unit (generate_drive(seed=1, unit_seed=7)), dynamic truth (so z varies: pitch,
+    roll, suspension), truth reference, 3-axis, ``taps`` features, 3 hidden units. The test
+    drive leaves the training envelope (z up to 7.7x its normalized range): what the residual
+    network with a fixed linear part and clamped hidden inputs is for."""
     from sim.pipeline import generate_drive
 
-    train = generate_drive("highway", sensor=preset, seed=0, unit_seed=7)
-    test = generate_drive("highway", sensor=preset, seed=1, unit_seed=7)
+    train = generate_drive("highway", sensor=preset, seed=0, unit_seed=7, truth="dynamic")
+    test = generate_drive("highway", sensor=preset, seed=1, unit_seed=7, truth="dynamic")
     rep = calibrate([train], trainers="lm,linear", axes="xyz", features="taps", hidden=(3,), test=[test])
-    for a in ("x", "y"):
+    for a in ("x", "y", "z"):
         lm, lin = rep.row("lm", a), rep.row("linear", a)
         assert lm["rmse"] <= 1.2 * lm["oracle_rmse"], (a, lm)
         assert lm["rmse"] < lin["rmse"], (a, lm["rmse"], lin["rmse"])

@@ -40,6 +40,47 @@ def test_jacobian_matches_central_differences(sizes, skip):
     assert rel < 1e-6, rel
 
 
+def test_clamped_network_jacobian_and_envelope():
+    """``clamp``: identical to the plain network inside [-1, 1]; outside, the hidden part is
+    frozen at the envelope's edge (only the skip path moves) and the Jacobian is still exact."""
+    net, plain = MLP((3, 5, 2), skip=True, clamp=True), MLP((3, 5, 2), skip=True)
+    p = init_weights(net, torch.Generator().manual_seed(1))
+    p = p + 0.3 * torch.randn(p.shape, generator=torch.Generator().manual_seed(2), dtype=p.dtype)
+    X, _ = toy(60, 3)
+    x_in = torch.as_tensor(X)
+    assert torch.equal(net.forward(p, x_in), plain.forward(p, x_in))
+    x = 2.5 * x_in + 0.05           # most rows beyond the envelope; none on a kink
+    S = net.skip_weights(p)
+    hidden_part = net.forward(p, x) - x @ S.T
+    assert torch.allclose(hidden_part, plain.forward(p, x.clamp(-1, 1)) - x.clamp(-1, 1) @ S.T, atol=1e-14)
+    y, J = net.forward_jacobian(p, x)
+    assert torch.allclose(y, net.forward(p, x), atol=1e-14)
+    h = 1e-6
+    Jfd = torch.stack([((net.forward(p + h * e, x) - net.forward(p - h * e, x)) / (2 * h)).reshape(-1)
+                       for e in torch.eye(net.n_params, dtype=p.dtype)], dim=1)
+    assert float(torch.linalg.norm(J - Jfd) / torch.linalg.norm(J)) < 1e-6
+
+
+@pytest.mark.parametrize("trainer", ["lm", "gn", "gd", "adam"])
+def test_fixed_skip_weights_are_left_alone(trainer):
+    """``fixed_skip``: zero Jacobian columns and gradients for S, so no trainer moves it."""
+    net = MLP((3, 4, 2), skip=True, fixed_skip=True)
+    X, T = toy(300, 5, n_out=2)
+    p0 = init_weights(net, torch.Generator().manual_seed(0))
+    k = net.n_layer_params
+    p0[k:] = torch.linspace(-1, 1, net.n_params - k, dtype=p0.dtype)
+    _, J = net.forward_jacobian(p0, torch.as_tensor(X))
+    assert not J[:, k:].any() and J[:, :k].abs().sum(0).min() > 0
+    prob = Problem(net, X, T)
+    run = {"lm": lambda: train_lm(prob, p0, LMOptions(epochs=20)),
+           "gn": lambda: train_gn(prob, p0, GNOptions(epochs=20)),
+           "gd": lambda: train_gd(prob, p0, GDOptions(epochs=20, lr=0.05)),
+           "adam": lambda: train_adam(prob, p0, AdamOptions(epochs=20))}[trainer]
+    res = run()
+    assert torch.equal(res.params[k:], p0[k:])
+    assert prob.mse(res.params) < prob.mse(p0)
+
+
 def test_normal_equations_do_not_depend_on_chunking():
     net = MLP((3, 7, 2))
     X, T = toy(1000, 2, n_out=2)
