@@ -1,13 +1,18 @@
 """Benchmark of the LM trainer against its floor and against peer LM trainers.
 
-One run, same data (a synthetic drive, the paper's features, >= 20 000 samples),
-same network (3-10-1 tanh, the paper's) and the same initial weights for every
-method. Prints ONE JSON object with ``--json``:
+One run, same data (a synthetic drive, >= 20 000 samples), same network and the same
+initial weights for every method, for two networks (``--configs``): the paper's 3-10-1
+(paper features, x; P = 51, the top-level keys) and a 3-axis 6-10-3 (``taps`` features on
+x, y, z; P = 103, 3 residuals per sample) under ``configs``. Prints ONE JSON object
+with ``--json``:
 
 * ``ours_ms_per_iter``: wall ms per LM epoch of ``calib.lm.train_lm`` (normal
   equations in chunks + damped solves + trial evaluations, rejected tries included);
 * ``jtj_floor_ms``: one J^T J product of the same size (J formed beforehand, m x P
-  float64, ``J.T @ J``): the floor an LM iteration cannot go below;
+  float64, ``J.T @ J``): the floor of an LM iteration that forms J. Ours does not form
+  J for one-hidden-layer networks (Kronecker-structured sums, ``calib.network``), so
+  with several outputs it goes below this "floor"; ``normal_equations_dense_ms`` in
+  ``details`` is our dense path for comparison;
 * ``torch_lm_ms_per_step``: ``torch-levenberg-marquardt`` (PyPI), full batch, ms per
   ``training_step`` (null with the reason if the package is missing);
 * ``ours_s_to_target`` / ``scipy_lm_s_to_target`` / ``adam_s_to_target``: seconds to
@@ -58,11 +63,18 @@ def median_ms(fn, repeat: int) -> float:
     return float(np.median(ts) * 1e3)
 
 
-def data(n: int, seed: int = 0):
+CONFIGS = {
+    # name: (features, axes, hidden): the paper's longitudinal network, and the 3-axis one
+    "paper_3_10_1": ("paper", ("x",), 10),
+    "xyz_6_10_3": ("taps", ("x", "y", "z"), 10),
+}
+
+
+def data(n: int, seed: int = 0, features: str = "paper", axes=("x",)):
     d = synthetic_drive(n, seed=seed, sigma=0.02)
-    spec = resolve("paper", ("x",), seed)
+    spec = resolve(features, tuple(axes), seed)
     X = spec.matrix(d)
-    T = np.asarray(d["f_true_x"])[:, None]
+    T = np.stack([np.asarray(d[f"f_true_{a}"]) for a in axes], axis=1)
     return MinMax.fit(X).forward(X), MinMax.fit(T).forward(T)
 
 
@@ -154,30 +166,23 @@ def peak_memory(n: int, threads: int):
     return json.loads(out.stdout.strip().splitlines()[-1]), None
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", action="store_true")
-    ap.add_argument("--samples", type=int, default=20000)
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--epochs", type=int, default=100, help="LM epochs for the time-to-target run")
-    ap.add_argument("--adam-epochs", type=int, default=5000)
-    ap.add_argument("--mem-samples", type=int, default=2_000_000)
-    ap.add_argument("--skip-mem", action="store_true")
-    args = ap.parse_args(argv)
-    torch.set_num_threads(args.threads)
-
-    Xn, Tn = data(args.samples)
-    net = MLP((3, 10, 1))
+def measure(name: str, args) -> dict:
+    """Every timing of the issue for one network, same data and initial weights for all methods."""
+    features, axes, hidden = CONFIGS[name]
+    Xn, Tn = data(args.samples, features=features, axes=axes)
+    net = MLP((Xn.shape[1], hidden, Tn.shape[1]))
     p0 = init_weights(net, torch.Generator().manual_seed(0))
     prob = Problem(net, Xn, Tn)
     m = prob.m
 
-    # floor: one J^T J of the same size
+    # floor: one J^T J of the same size (J formed beforehand, m x P, dense GEMM)
     _, JT = net.forward_jacobian_t(p0, prob.X)
     J = JT.T.contiguous()
     jtj_ms = median_ms(lambda: J.T @ J, 20)
     normeq_ms = median_ms(lambda: prob.normal_equations(p0), 10)
-    del J, JT
+    dense = Problem(net, Xn, Tn, structured=False)
+    normeq_dense_ms = median_ms(lambda: dense.normal_equations(p0), 10)
+    del J, JT, dense
 
     # ours: per-iteration cost and the time-to-target trajectory
     res = train_lm(prob, p0, LMOptions(epochs=args.epochs, max_fail=0, min_grad=0.0))
@@ -199,10 +204,7 @@ def main(argv=None):
     adam_best_t = next(r["wall_s"] for r in ad.record if r["loss"] * m <= adam_best)
 
     tl_ms, tl_note = torch_lm(net, p0, prob.X, prob.T, repeat=5)
-
-    mem, mem_err = (None, "skipped") if args.skip_mem else peak_memory(args.mem_samples, args.threads)
-
-    out = {
+    return {
         "ours_ms_per_iter": ours_ms,
         "jtj_floor_ms": jtj_ms,
         "torch_lm_ms_per_step": tl_ms,
@@ -211,27 +213,63 @@ def main(argv=None):
         "adam_s_to_target": adam_t,
         "adam_s_to_best": adam_best_t,
         "adam_best_over_target_sse": adam_best / target,
-        "peak_mem_2m_mb": None if mem is None else mem["peak_mb"],
         "ratios": {
             "iter_over_jtj_floor": ours_ms / jtj_ms,
             "torch_lm_over_ours_per_iter": None if tl_ms is None else tl_ms / ours_ms,
             "scipy_over_ours_to_target": None if (scipy_t is None or ours_t is None) else scipy_t / ours_t,
             "adam_over_ours_to_target": None if (adam_t is None or ours_t is None) else adam_t / ours_t,
         },
-        "goals": {"iter_over_jtj_floor_max": 2.0, "torch_lm_over_ours_min": 3.0, "scipy_over_ours_min": 3.0,
-                  "peak_mem_2m_mb_max": 1024.0},
         "details": {
-            "samples": args.samples, "network": list(net.sizes), "n_params": net.n_params, "threads": args.threads,
-            "normal_equations_ms": normeq_ms, "ours_tries_per_iter": tries, "ours_epochs": res.iterations,
+            "samples": args.samples, "features": features, "axes": list(axes), "network": list(net.sizes),
+            "n_params": net.n_params, "residuals": m, "threads": args.threads,
+            "normal_equations_ms": normeq_ms, "normal_equations_dense_ms": normeq_dense_ms,
+            "structured": prob.structured, "ours_tries_per_iter": tries, "ours_epochs": res.iterations,
             "ours_final_sse": ours_final, "scipy_final_sse": scipy_final, "scipy_nfev": nfev,
             "target_sse": target, "adam_best_sse": adam_best, "adam_epochs": ad.iterations,
             "adam_stop": ad.stop_reason, "torch_lm": tl_note,
-            "peak_mem": mem if mem is not None else mem_err,
-            "peak_mem_2m_train_mb": None if mem is None else mem["peak_mb"] - mem["before_train_mb"],
-            "peak_mem_method": "ru_maxrss of a fresh subprocess (python + torch + 2M-sample problem + 2 LM "
-                               "epochs); train part = peak - VmRSS just before training",
         },
     }
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--samples", type=int, default=20000)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--epochs", type=int, default=100, help="LM epochs for the time-to-target run")
+    ap.add_argument("--adam-epochs", type=int, default=5000)
+    ap.add_argument("--mem-samples", type=int, default=2_000_000)
+    ap.add_argument("--skip-mem", action="store_true")
+    ap.add_argument("--configs", default=",".join(CONFIGS), help=f"networks to measure (of {', '.join(CONFIGS)}); "
+                    "the first one gives the top-level keys")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    names = [c for c in args.configs.split(",") if c]
+    unknown = [c for c in names if c not in CONFIGS]
+    if unknown or not names:
+        ap.error(f"--configs: unknown {unknown} (known: {', '.join(CONFIGS)})")
+    configs = {name: measure(name, args) for name in names}
+    mem, mem_err = (None, "skipped") if args.skip_mem else peak_memory(args.mem_samples, args.threads)
+    goals = {"iter_over_jtj_floor_max": 2.0, "torch_lm_over_ours_min": 3.0, "scipy_over_ours_min": 3.0,
+             "peak_mem_2m_mb_max": 1024.0}
+    for c in configs.values():
+        r = c["ratios"]
+        c["goals_met"] = {
+            "iter_over_jtj_floor": r["iter_over_jtj_floor"] <= goals["iter_over_jtj_floor_max"],
+            "torch_lm_over_ours": None if r["torch_lm_over_ours_per_iter"] is None
+            else r["torch_lm_over_ours_per_iter"] >= goals["torch_lm_over_ours_min"],
+            "scipy_over_ours": None if r["scipy_over_ours_to_target"] is None
+            else r["scipy_over_ours_to_target"] >= goals["scipy_over_ours_min"]}
+    first = configs[names[0]]
+    out = {k: v for k, v in first.items()}
+    out["config"] = names[0]
+    out["peak_mem_2m_mb"] = None if mem is None else mem["peak_mb"]
+    out["goals"] = goals
+    out["configs"] = configs
+    out["details"] = dict(first["details"], peak_mem=mem if mem is not None else mem_err,
+                          peak_mem_2m_train_mb=None if mem is None else mem["peak_mb"] - mem["before_train_mb"],
+                          peak_mem_method="ru_maxrss of a fresh subprocess (python + torch + 2M-sample problem + "
+                                          "2 LM epochs); train part = peak - VmRSS just before training")
     if args.json:
         print(json.dumps(out))
     else:

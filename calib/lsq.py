@@ -8,12 +8,13 @@ numbers do not depend on the number of samples.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import torch
 
-from .network import MLP, chunk_rows
+from .network import MLP, assemble_normal_equations, chunk_rows, one_hidden_layer_normal_equations
 
 DEFAULT_CHUNK_BYTES = 32 << 20
 
@@ -41,7 +42,8 @@ class Problem:
     """
 
     def __init__(self, net: MLP, X, T, *, device="cpu", dtype=torch.float64,
-                 chunk_bytes: int = DEFAULT_CHUNK_BYTES, cache_bytes: int = 64 << 20):
+                 chunk_bytes: int = DEFAULT_CHUNK_BYTES, cache_bytes: int = 64 << 20,
+                 structured: bool | None = None):
         self.net = net
         X = torch.as_tensor(X, dtype=dtype, device=device)
         self.T = torch.as_tensor(T, dtype=dtype, device=device)
@@ -52,11 +54,17 @@ class Problem:
         self.n = X.shape[0]
         self.rows = chunk_rows(net.n_out, net.n_params, chunk_bytes, X.element_size())
         self.XT = X.T.contiguous()
+        self.TT = self.T.T.contiguous()
         self.X = self.XT.T            # (n, n_in) view, for callers that want samples first
         self._starts = list(range(0, self.n, self.rows))
         hidden = sum(net.sizes[1:-1]) + net.n_out
         self._cacheable = self.n * hidden * X.element_size() <= cache_bytes
         self._cache: tuple[torch.Tensor, list] | None = None
+        # one hidden layer: J^T J from its Kronecker structure, J never formed (network.py)
+        self._ws: dict = {}
+        self.structured = (len(net.sizes) == 3) if structured is None else bool(structured)
+        if self.structured and len(net.sizes) != 3:
+            raise ValueError("structured normal equations need exactly one hidden layer")
 
     @property
     def m(self) -> int:
@@ -82,12 +90,20 @@ class Problem:
     def _bounds(self):
         return [(s, min(s + self.rows, self.n)) for s in self._starts]
 
+    def _scratch(self, name: str, shape) -> torch.Tensor:
+        """A reused buffer of ``shape`` (see network.one_hidden_layer_normal_equations)."""
+        n = math.prod(shape)
+        flat = self._ws.get(name)
+        if flat is None or flat.numel() < n:
+            flat = self._ws[name] = torch.empty(n, dtype=self.T.dtype, device=self.T.device)
+        return flat[:n].view(*shape)
+
     def sse(self, p: torch.Tensor) -> float:
         """Sum of squared residuals, forward pass in chunks (activations kept for reuse)."""
         total = torch.zeros((), dtype=self.T.dtype, device=self.T.device)
         for s, e, _, yT in self._chunks(p, keep=True):
-            r = yT.T - self.T[s:e]
-            total += torch.sum(r * r)
+            r = torch.sub(yT, self.TT[:, s:e], out=self._scratch("r", yT.shape)).reshape(-1)
+            total += torch.dot(r, r)
         return float(total)
 
     def mse(self, p: torch.Tensor) -> float:
@@ -97,8 +113,18 @@ class Problem:
         """``(J^T J, J^T r, r^T r)`` accumulated over sample chunks (bounded memory).
 
         J is the exact Jacobian of the residuals (network.MLP.jacobian_t); the full
-        m x P matrix is never held, only one chunk of it.
+        m x P matrix is never held, only one chunk of it. With one hidden layer
+        (``structured``) not even that: the sums come from the Kronecker structure of J
+        (:func:`calib.network.one_hidden_layer_normal_equations`), whose cost does not grow
+        with the number of outputs.
         """
+        if self.structured:
+            acc = None
+            for s, e, hs, yT in self._chunks(p, keep=False):
+                rT = torch.sub(yT, self.TT[:, s:e], out=self._scratch("r", yT.shape))
+                acc = one_hidden_layer_normal_equations(self.net, p, hs, rT, acc, self._ws)
+            A, g = assemble_normal_equations(self.net, p, acc)
+            return A, g, float(acc["sse"])
         P = self.net.n_params
         dt, dev = self.T.dtype, self.T.device
         A = torch.zeros((P, P), dtype=dt, device=dev)

@@ -137,7 +137,7 @@ class MLP:
         hT = self._envelope(xT)
         hs = [xT]
         for W, b in layers[:-1]:
-            hT = torch.tanh(torch.addmm(b[:, None], W, hT))
+            hT = torch.addmm(b[:, None], W, hT).tanh_()
             hs.append(hT)
         W_L, b_L = layers[-1]
         yT = torch.addmm(b_L[:, None], W_L, hT)
@@ -196,6 +196,99 @@ class MLP:
             for j in range(n_out if not self.fixed_skip else 0):
                 JT[kS + j * n_in:kS + (j + 1) * n_in, :, j].copy_(hs[0])
         return JT.view(self.n_params, c * n_out)
+
+
+def one_hidden_layer_normal_equations(net: MLP, p: torch.Tensor, hs: list[torch.Tensor], rT: torch.Tensor,
+                                      acc: dict | None = None, workspace: dict | None = None) -> dict:
+    """Accumulate the pieces of J^T J and J^T r for a one-hidden-layer network, J never formed.
+
+    With h = tanh(W_1 x~) (x~ = [x; 1], the clipped x under ``clamp``), g = 1 - h^2 and the
+    output-layer inputs z = [h; 1; x] (x only for a trained skip), the Jacobian of output a is
+    d y_a / d W_1[k, i] = W_2[a, k] g_k x~_i and d y_a / d V[b, c] = [a == b] z_c (V = the
+    output layer's (W_2, b_2, S)). Summed over the outputs and the samples (Gauss-Newton
+    matrix of a two-layer perceptron; cf. Hagan & Menhaj 1994, eq. 13; Martens & Grosse 2015,
+    sec. 3, for the Kronecker structure):
+
+        A_11[(k,i),(l,j)] = (W_2^T W_2)[k,l] * sum_s (g_k x~_i)(g_l x~_j)
+        A_12[(k,i),(a,c)] = W_2[a,k] * sum_s (g_k x~_i) z_c
+        A_22[(a,c),(b,d)] = [a == b] * sum_s z_c z_d
+
+    so the sample sums are E = U U^T, F = U Z^T, ZZ = Z Z^T with U = g (x) x~ (H (I+1) rows):
+    their cost does not grow with the number of outputs O, while the dense product J^T J
+    costs O m P^2. ``acc`` carries the sums from chunk to chunk; :func:`assemble_normal_equations`
+    turns them into (A, g) in the parameter layout. ``workspace``: a dict of scratch buffers
+    reused between calls.
+    """
+    (W1, _), (W2, _) = net.unpack(p)
+    xT, hT = hs
+    (I, H, O), c = net.sizes, xT.shape[1]
+    ws = {} if workspace is None else workspace
+
+    def buf(name, *shape):
+        # reused scratch (fresh multi-MB tensors cost a page fault per 4 kB on every call)
+        n = math.prod(shape)
+        flat = ws.get(name)
+        if flat is None or flat.numel() < n or flat.dtype != xT.dtype or flat.device != xT.device:
+            flat = ws[name] = torch.empty(n, dtype=xT.dtype, device=xT.device)
+        return flat[:n].view(*shape)
+
+    xt = buf("xt", I + 1, c)                                       # x~ = [x; 1]
+    xt[I].fill_(1.0)
+    if net.clamp:
+        torch.clamp(xT, -1.0, 1.0, out=xt[:I])
+    else:
+        xt[:I].copy_(xT)
+    gT = torch.mul(hT, hT, out=buf("g", H, c)).neg_().add_(1.0)   # g = 1 - h^2
+    U = buf("U", H, I + 1, c)
+    torch.mul(gT[:, None, :], xt[None, :, :], out=U)
+    U = U.view(H * (I + 1), c)
+    trained_skip = net.skip and not net.fixed_skip
+    Z = buf("Z", H + 1 + (I if trained_skip else 0), c)            # z = [h; 1; x]
+    Z[:H].copy_(hT)
+    Z[H].fill_(1.0)
+    if trained_skip:
+        Z[H + 1:].copy_(xT)
+    rho = torch.mm(W2.T, rT, out=buf("rho", H, c))                 # W_2^T r
+    gT.mul_(rho)
+    terms = {"E": U @ U.T, "F": U @ Z.T, "ZZ": Z @ Z.T, "g1": gT @ xt.T, "g2": rT @ Z.T,
+             "sse": torch.dot(rT.reshape(-1), rT.reshape(-1))}
+    if acc is None:
+        return terms
+    for k, v in terms.items():
+        acc[k] += v
+    return acc
+
+
+def _kron_layout(net: MLP, nz: int) -> torch.Tensor:
+    """Parameter-layout index of each Kronecker-order index [(k, i) ..., (a, c) ...]."""
+    I, H, O = net.sizes
+    off2 = H * I + H
+    offS = off2 + O * H + O
+    first = [k * I + i if i < I else H * I + k for k in range(H) for i in range(I + 1)]
+    second = [off2 + a * H + c if c < H else (off2 + O * H + a if c == H else offS + a * I + (c - H - 1))
+              for a in range(O) for c in range(nz)]
+    return torch.tensor(first + second)
+
+
+def assemble_normal_equations(net: MLP, p: torch.Tensor, acc: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """(J^T J, J^T r) in the parameter layout from the sums of :func:`one_hidden_layer_normal_equations`
+    (parameters outside them, a fixed skip's S, get zero rows: no step moves them)."""
+    (W1, _), (W2, _) = net.unpack(p)
+    I, H, O = net.sizes
+    n1 = H * (I + 1)
+    nz = acc["ZZ"].shape[0]
+    M = W2.T @ W2
+    A11 = acc["E"] * M.repeat_interleave(I + 1, 0).repeat_interleave(I + 1, 1)
+    A12 = (acc["F"].view(H, I + 1, 1, nz) * W2.T[:, None, :, None]).reshape(n1, O * nz)
+    A22 = torch.block_diag(*[acc["ZZ"]] * O)
+    Ak = torch.cat([torch.cat([A11, A12], 1), torch.cat([A12.T, A22], 1)], 0)
+    gk = torch.cat([acc["g1"].reshape(-1), acc["g2"].reshape(-1)])
+    idx = _kron_layout(net, nz).to(p.device)
+    A = torch.zeros((net.n_params, net.n_params), dtype=p.dtype, device=p.device)
+    A[idx[:, None], idx[None, :]] = Ak
+    g = torch.zeros(net.n_params, dtype=p.dtype, device=p.device)
+    g[idx] = gk
+    return A, g
 
 
 def init_weights(net: MLP, generator: torch.Generator, *, dtype=torch.float64) -> torch.Tensor:

@@ -81,6 +81,29 @@ def test_fixed_skip_weights_are_left_alone(trainer):
     assert prob.mse(res.params) < prob.mse(p0)
 
 
+@pytest.mark.parametrize("sizes,kw", [((3, 10, 1), {}), ((6, 4, 3), {"skip": True}),
+                                      ((6, 4, 3), {"skip": True, "fixed_skip": True, "clamp": True}),
+                                      ((2, 7, 2), {"clamp": True})])
+def test_structured_normal_equations_equal_dense_ones(sizes, kw):
+    """The Kronecker-structured J^T J, J^T r of a one-hidden-layer net == the dense products of
+    the explicit Jacobian (inputs partly outside [-1, 1], so the clamp is exercised)."""
+    net = MLP(sizes, **kw)
+    X, T = toy(700, 4, n_in=sizes[0], n_out=sizes[-1])
+    X = 1.4 * X
+    p = init_weights(net, torch.Generator().manual_seed(2))
+    p = p + 0.2 * torch.randn(p.shape, generator=torch.Generator().manual_seed(3), dtype=p.dtype)
+    fast = Problem(net, X, T, chunk_bytes=net.n_params * sizes[-1] * 8 * 123)   # several chunks
+    dense = Problem(net, X, T, structured=False)
+    assert fast.structured and not dense.structured
+    A1, g1, s1 = fast.normal_equations(p)
+    A2, g2, s2 = dense.normal_equations(p)
+    y, J = net.forward_jacobian(p, torch.as_tensor(X))
+    r = (y - torch.as_tensor(T)).reshape(-1)
+    scale = float(A2.abs().max())
+    assert float((A1 - A2).abs().max()) < 1e-12 * scale and float((A2 - J.T @ J).abs().max()) < 1e-12 * scale
+    assert torch.allclose(g1, J.T @ r, rtol=1e-11, atol=1e-11) and abs(s1 - s2) < 1e-9 * s2
+
+
 def test_normal_equations_do_not_depend_on_chunking():
     net = MLP((3, 7, 2))
     X, T = toy(1000, 2, n_out=2)
