@@ -191,7 +191,10 @@ def measure(name: str, args) -> dict:
     tries = sum(r["tries"] for r in res.record[1:]) / iters
     ours_final = prob.sse(res.params)
 
-    s_times, s_sses, scipy_final, nfev = scipy_run(net, p0, prob.X, prob.T, max_nfev=50 * args.epochs)
+    if name in args.scipy_configs.split(","):
+        s_times, s_sses, scipy_final, nfev = scipy_run(net, p0, prob.X, prob.T, max_nfev=50 * args.epochs)
+    else:   # MINPACK's unblocked QR of a 60 000 x 103 Jacobian takes ~1 s per iteration: minutes
+        s_times, s_sses, scipy_final, nfev = [], [], 0.0, None
     target = (1 + 1e-3) * max(ours_final, scipy_final)
     ours_t = first_time_below([r["wall_s"] for r in res.record], [r["loss"] * m for r in res.record], target)
     scipy_t = first_time_below(s_times, s_sses, target)
@@ -240,6 +243,8 @@ def main(argv=None):
     ap.add_argument("--adam-epochs", type=int, default=5000)
     ap.add_argument("--mem-samples", type=int, default=2_000_000)
     ap.add_argument("--skip-mem", action="store_true")
+    ap.add_argument("--scipy-configs", default="paper_3_10_1",
+                    help="networks on which scipy's least_squares(method='lm') is run (slow on large Jacobians)")
     ap.add_argument("--configs", default=",".join(CONFIGS), help=f"networks to measure (of {', '.join(CONFIGS)}); "
                     "the first one gives the top-level keys")
     args = ap.parse_args(argv)

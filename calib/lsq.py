@@ -8,13 +8,12 @@ numbers do not depend on the number of samples.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
 import torch
 
-from .network import MLP, assemble_normal_equations, chunk_rows, one_hidden_layer_normal_equations
+from .network import MLP, assemble_normal_equations, chunk_rows, one_hidden_layer_normal_equations, scratch
 
 DEFAULT_CHUNK_BYTES = 32 << 20
 
@@ -91,12 +90,7 @@ class Problem:
         return [(s, min(s + self.rows, self.n)) for s in self._starts]
 
     def _scratch(self, name: str, shape) -> torch.Tensor:
-        """A reused buffer of ``shape`` (see network.one_hidden_layer_normal_equations)."""
-        n = math.prod(shape)
-        flat = self._ws.get(name)
-        if flat is None or flat.numel() < n:
-            flat = self._ws[name] = torch.empty(n, dtype=self.T.dtype, device=self.T.device)
-        return flat[:n].view(*shape)
+        return scratch(self._ws, name, shape, self.T)
 
     def sse(self, p: torch.Tensor) -> float:
         """Sum of squared residuals, forward pass in chunks (activations kept for reuse)."""

@@ -198,6 +198,16 @@ class MLP:
         return JT.view(self.n_params, c * n_out)
 
 
+def scratch(ws: dict, name: str, shape, like: torch.Tensor) -> torch.Tensor:
+    """A contiguous ``shape`` view of the reusable buffer ``ws[name]`` (grown when too small):
+    fresh multi-MB tensors on every call cost a page fault per 4 kB."""
+    n = math.prod(shape)
+    flat = ws.get(name)
+    if flat is None or flat.numel() < n or flat.dtype != like.dtype or flat.device != like.device:
+        flat = ws[name] = torch.empty(n, dtype=like.dtype, device=like.device)
+    return flat[:n].view(*shape)
+
+
 def one_hidden_layer_normal_equations(net: MLP, p: torch.Tensor, hs: list[torch.Tensor], rT: torch.Tensor,
                                       acc: dict | None = None, workspace: dict | None = None) -> dict:
     """Accumulate the pieces of J^T J and J^T r for a one-hidden-layer network, J never formed.
@@ -225,12 +235,7 @@ def one_hidden_layer_normal_equations(net: MLP, p: torch.Tensor, hs: list[torch.
     ws = {} if workspace is None else workspace
 
     def buf(name, *shape):
-        # reused scratch (fresh multi-MB tensors cost a page fault per 4 kB on every call)
-        n = math.prod(shape)
-        flat = ws.get(name)
-        if flat is None or flat.numel() < n or flat.dtype != xT.dtype or flat.device != xT.device:
-            flat = ws[name] = torch.empty(n, dtype=xT.dtype, device=xT.device)
-        return flat[:n].view(*shape)
+        return scratch(ws, name, shape, xT)
 
     xt = buf("xt", I + 1, c)                                       # x~ = [x; 1]
     xt[I].fill_(1.0)
