@@ -7,7 +7,9 @@ x, y, z; P = 103, 3 residuals per sample) under ``configs``. Prints ONE JSON obj
 with ``--json``:
 
 * ``ours_ms_per_iter``: wall ms per LM epoch of ``calib.lm.train_lm`` (normal
-  equations in chunks + damped solves + trial evaluations, rejected tries included);
+  equations in chunks + damped solves + trial evaluations, rejected tries included),
+  over ``--iter-epochs`` epochs; it, the floor and torch-lm's step are measured in
+  ``--rounds`` interleaved rounds and the fastest of each counts (``details.rounds``);
 * ``jtj_floor_ms``: one J^T J product of the same size (J formed beforehand, m x P
   float64, ``J.T @ J``): the floor of an LM iteration that forms J. Ours does not form
   J for one-hidden-layer networks (Kronecker-structured sums, ``calib.network``), so
@@ -175,19 +177,31 @@ def measure(name: str, args) -> dict:
     prob = Problem(net, Xn, Tn)
     m = prob.m
 
-    # floor: one J^T J of the same size (J formed beforehand, m x P, dense GEMM)
+    # floor, ours and torch-lm per iteration, interleaved over --rounds rounds; the fastest of each
+    # counts (other jobs on a shared machine only ever slow a measurement down, and the three
+    # then see the same machine)
     _, JT = net.forward_jacobian_t(p0, prob.X)
     J = JT.T.contiguous()
-    jtj_ms = median_ms(lambda: J.T @ J, 20)
-    normeq_ms = median_ms(lambda: prob.normal_equations(p0), 10)
+    del JT
     dense = Problem(net, Xn, Tn, structured=False)
-    normeq_dense_ms = median_ms(lambda: dense.normal_equations(p0), 10)
-    del J, JT, dense
+    floor, per_iter, tlm, normeq, normeq_dense = [], [], [], [], []
+    tl_note = None
+    for _ in range(args.rounds):
+        floor.append(median_ms(lambda: J.T @ J, 10))
+        normeq.append(median_ms(lambda: prob.normal_equations(p0), 5))
+        normeq_dense.append(median_ms(lambda: dense.normal_equations(p0), 5))
+        short = train_lm(prob, p0, LMOptions(epochs=args.iter_epochs, max_fail=0, min_grad=0.0))
+        per_iter.append(short.record[-1]["wall_s"] / max(1, short.iterations) * 1e3)
+        ms, tl_note = torch_lm(net, p0, prob.X, prob.T, repeat=3)
+        if ms is not None:
+            tlm.append(ms)
+    del J, dense
+    jtj_ms, ours_ms, normeq_ms, normeq_dense_ms = min(floor), min(per_iter), min(normeq), min(normeq_dense)
+    tl_ms = min(tlm) if tlm else None
 
-    # ours: per-iteration cost and the time-to-target trajectory
+    # the time-to-target trajectory
     res = train_lm(prob, p0, LMOptions(epochs=args.epochs, max_fail=0, min_grad=0.0))
     iters = max(1, res.iterations)
-    ours_ms = res.record[-1]["wall_s"] / iters * 1e3
     tries = sum(r["tries"] for r in res.record[1:]) / iters
     ours_final = prob.sse(res.params)
 
@@ -206,7 +220,6 @@ def measure(name: str, args) -> dict:
     # took to its own best loss (and what that loss was) instead of a time to the target
     adam_best_t = next(r["wall_s"] for r in ad.record if r["loss"] * m <= adam_best)
 
-    tl_ms, tl_note = torch_lm(net, p0, prob.X, prob.T, repeat=5)
     return {
         "ours_ms_per_iter": ours_ms,
         "jtj_floor_ms": jtj_ms,
@@ -226,7 +239,8 @@ def measure(name: str, args) -> dict:
             "samples": args.samples, "features": features, "axes": list(axes), "network": list(net.sizes),
             "n_params": net.n_params, "residuals": m, "threads": args.threads,
             "normal_equations_ms": normeq_ms, "normal_equations_dense_ms": normeq_dense_ms,
-            "structured": prob.structured, "ours_tries_per_iter": tries, "ours_epochs": res.iterations,
+            "structured": prob.structured, "ours_tries_per_iter": tries,
+            "rounds": {"jtj_floor_ms": floor, "ours_ms_per_iter": per_iter, "torch_lm_ms_per_step": tlm}, "ours_epochs": res.iterations,
             "ours_final_sse": ours_final, "scipy_final_sse": scipy_final, "scipy_nfev": nfev,
             "target_sse": target, "adam_best_sse": adam_best, "adam_epochs": ad.iterations,
             "adam_stop": ad.stop_reason, "torch_lm": tl_note,
@@ -243,6 +257,8 @@ def main(argv=None):
     ap.add_argument("--adam-epochs", type=int, default=5000)
     ap.add_argument("--mem-samples", type=int, default=2_000_000)
     ap.add_argument("--skip-mem", action="store_true")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the per-iteration timings")
+    ap.add_argument("--iter-epochs", type=int, default=30, help="LM epochs per round for ours_ms_per_iter")
     ap.add_argument("--scipy-configs", default="paper_3_10_1",
                     help="networks on which scipy's least_squares(method='lm') is run (slow on large Jacobians)")
     ap.add_argument("--configs", default=",".join(CONFIGS), help=f"networks to measure (of {', '.join(CONFIGS)}); "

@@ -118,7 +118,7 @@ class Problem:
                 rT = torch.sub(yT, self.TT[:, s:e], out=self._scratch("r", yT.shape))
                 acc = one_hidden_layer_normal_equations(self.net, p, hs, rT, acc, self._ws)
             A, g = assemble_normal_equations(self.net, p, acc)
-            return A, g, float(acc["sse"])
+            return A, g, float(acc["ZZ"][-self.net.n_out:, -self.net.n_out:].diagonal().sum())
         P = self.net.n_params
         dt, dev = self.T.dtype, self.T.device
         A = torch.zeros((P, P), dtype=dt, device=dev)

@@ -223,7 +223,8 @@ def one_hidden_layer_normal_equations(net: MLP, p: torch.Tensor, hs: list[torch.
         A_12[(k,i),(a,c)] = W_2[a,k] * sum_s (g_k x~_i) z_c
         A_22[(a,c),(b,d)] = [a == b] * sum_s z_c z_d
 
-    so the sample sums are E = U U^T, F = U Z^T, ZZ = Z Z^T with U = g (x) x~ (H (I+1) rows):
+    so the sample sums are E = U U^T, F = U Z^T, ZZ = Z Z^T with U = g (x) x~ (H (I+1) rows)
+    and Z = [z; r] (the residuals ride along for J^T r = (sum_a W_2[a,k] U r_a^T, r z^T) and r^T r):
     their cost does not grow with the number of outputs O, while the dense product J^T J
     costs O m P^2. ``acc`` carries the sums from chunk to chunk; :func:`assemble_normal_equations`
     turns them into (A, g) in the parameter layout. ``workspace``: a dict of scratch buffers
@@ -248,15 +249,16 @@ def one_hidden_layer_normal_equations(net: MLP, p: torch.Tensor, hs: list[torch.
     torch.mul(gT[:, None, :], xt[None, :, :], out=U)
     U = U.view(H * (I + 1), c)
     trained_skip = net.skip and not net.fixed_skip
-    Z = buf("Z", H + 1 + (I if trained_skip else 0), c)            # z = [h; 1; x]
+    nz = H + 1 + (I if trained_skip else 0)
+    # z = [h; 1; x], with the residuals appended: U [z; r]^T and [z; r] [z; r]^T then also hold
+    # the gradient's sums (U r^T for the first layer, r z^T for the output layer) and r^T r
+    Z = buf("Z", nz + O, c)
     Z[:H].copy_(hT)
     Z[H].fill_(1.0)
     if trained_skip:
-        Z[H + 1:].copy_(xT)
-    rho = torch.mm(W2.T, rT, out=buf("rho", H, c))                 # W_2^T r
-    gT.mul_(rho)
-    terms = {"E": U @ U.T, "F": U @ Z.T, "ZZ": Z @ Z.T, "g1": gT @ xt.T, "g2": rT @ Z.T,
-             "sse": torch.dot(rT.reshape(-1), rT.reshape(-1))}
+        Z[H + 1:nz].copy_(xT)
+    Z[nz:].copy_(rT)
+    terms = {"E": U @ U.T, "F": U @ Z.T, "ZZ": Z @ Z.T}
     if acc is None:
         return terms
     for k, v in terms.items():
@@ -281,13 +283,16 @@ def assemble_normal_equations(net: MLP, p: torch.Tensor, acc: dict) -> tuple[tor
     (W1, _), (W2, _) = net.unpack(p)
     I, H, O = net.sizes
     n1 = H * (I + 1)
-    nz = acc["ZZ"].shape[0]
+    nz = acc["ZZ"].shape[0] - O
+    F, Ur = acc["F"][:, :nz], acc["F"][:, nz:]          # sum U z^T, sum U r^T
+    ZZ, g2 = acc["ZZ"][:nz, :nz], acc["ZZ"][nz:, :nz]   # sum z z^T, sum r z^T
     M = W2.T @ W2
     A11 = acc["E"] * M.repeat_interleave(I + 1, 0).repeat_interleave(I + 1, 1)
-    A12 = (acc["F"].view(H, I + 1, 1, nz) * W2.T[:, None, :, None]).reshape(n1, O * nz)
-    A22 = torch.block_diag(*[acc["ZZ"]] * O)
+    A12 = (F.reshape(H, I + 1, 1, nz) * W2.T[:, None, :, None]).reshape(n1, O * nz)
+    A22 = torch.block_diag(*[ZZ] * O)
     Ak = torch.cat([torch.cat([A11, A12], 1), torch.cat([A12.T, A22], 1)], 0)
-    gk = torch.cat([acc["g1"].reshape(-1), acc["g2"].reshape(-1)])
+    g1 = (Ur.reshape(H, I + 1, O) * W2.T[:, None, :]).sum(-1)   # sum_a W_2[a,k] sum_s U_(k,i) r_a
+    gk = torch.cat([g1.reshape(-1), g2.reshape(-1)])
     idx = _kron_layout(net, nz).to(p.device)
     A = torch.zeros((net.n_params, net.n_params), dtype=p.dtype, device=p.device)
     A[idx[:, None], idx[None, :]] = Ak
