@@ -27,7 +27,7 @@ import numpy as np
 
 from . import __version__
 from .atomic import atomic_path
-from .errors import BadInput
+from .errors import BadInput, require_file
 
 SCHEMA_VERSION = 1
 META_KEY = b"accelcal"
@@ -183,11 +183,7 @@ class Drive:
         import pyarrow.parquet as pq
 
         path = Path(path)
-        where = str(path)
-        if not path.exists():
-            raise BadInput("file does not exist", source=where)
-        if path.is_dir():
-            raise BadInput("is a folder, expected a .parquet drive file", source=where)
+        where = require_file(path, "a .parquet drive file")
         try:
             table = pq.read_table(path)
         except Exception as exc:  # pyarrow raises several types for non-Parquet bytes
@@ -250,9 +246,7 @@ def import_table(path: str | os.PathLike, mapping: str | Mapping[str, str] | Non
     import pyarrow.parquet as pq
 
     path = Path(path)
-    where = str(path)
-    if not path.exists():
-        raise BadInput("file does not exist", source=where)
+    where = require_file(path, "a .csv or .parquet recording")
     mapping = parse_mapping(mapping)
     try:
         if path.suffix.lower() in (".csv", ".txt"):

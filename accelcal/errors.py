@@ -20,5 +20,17 @@ class BadInput(ValueError):
         super().__init__(f"{prefix}: {message}" if prefix else message)
 
 
+def require_file(path, expected: str) -> str:
+    """``str(path)`` if it is an existing file; otherwise the BadInput a user sees for it."""
+    import os
+
+    where = str(path)
+    if not os.path.exists(where):
+        raise BadInput("file does not exist", source=where)
+    if os.path.isdir(where):
+        raise BadInput(f"is a folder, expected {expected}", source=where)
+    return where
+
+
 class NotImplementedYet(RuntimeError):
     """A subcommand whose issue has not landed; exit code 1."""

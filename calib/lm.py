@@ -43,7 +43,7 @@ from dataclasses import asdict, dataclass
 
 import torch
 
-from .lsq import Clock, EarlyStopping, Problem, TrainResult, record_row, solve_spd, stop_test
+from .lsq import Clock, EarlyStopping, Problem, TrainResult, epoch_stop, record_row, solve_spd, stop_test
 
 
 @dataclass(frozen=True)
@@ -191,10 +191,7 @@ def train_lm(problem: Problem, p0: torch.Tensor, options: LMOptions = LMOptions(
         grad_norm = 2.0 * float(torch.linalg.norm(g)) / m
         val_loss = val.mse(p) if val is not None else None
         record.append(record_row(epoch, sse / m, val_loss, mu, grad_norm, clock(), True, tries, **extra))
-        if stopper.update(epoch, p, sse / m, val_loss):
-            stop = "max_fail"
-        elif o.ftol > 0 and rel < o.ftol:
-            stop = "ftol"
+        stop = epoch_stop(stopper, epoch, p, sse / m, val_loss, o.ftol, rel)
     best = stopper.best_params if stopper.best_params is not None else p
     return TrainResult(best, record, stop, epoch, stopper.best_iteration,
                        {"options": o.to_dict(), "solve_fallbacks": fallbacks, "final_sse": sse,

@@ -191,6 +191,17 @@ def stop_test(mse: float, epoch: int, grad_norm: float, options) -> str | None:
     return None
 
 
+def epoch_stop(stopper: EarlyStopping, epoch: int, p: torch.Tensor, loss: float, val_loss: float | None,
+               ftol: float, rel: float) -> str | None:
+    """After an accepted step: ``max_fail`` validation failures, then the optional ``ftol`` on the
+    relative decrease ``rel`` of the objective; None = go on."""
+    if stopper.update(epoch, p, loss, val_loss):
+        return "max_fail"
+    if ftol > 0 and rel < ftol:
+        return "ftol"
+    return None
+
+
 class Clock:
     def __init__(self):
         self.t0 = time.perf_counter()

@@ -19,7 +19,7 @@ import torch
 
 from accelcal import __version__
 from accelcal.atomic import atomic_path
-from accelcal.errors import BadInput
+from accelcal.errors import BadInput, require_file
 
 from .features import AXES, FeatureSpec, MinMax
 from .linear import apply_linear
@@ -124,9 +124,7 @@ class CalibrationModel:
         """Read and validate a model file. ``features``/``axes``, when given, must match the
         model's (a model trained on another feature set or other axes is a BadInput)."""
         path = Path(path)
-        where = str(path)
-        if not path.is_file():
-            raise BadInput("model file does not exist", source=where)
+        where = require_file(path, "a .npz model file")
         try:
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}

@@ -39,7 +39,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..errors import BadInput
+from ..errors import BadInput, require_file
 
 PROTOCOLS = ("same", "cross-scenario", "cross-unit")
 DESIGNS = ("oat", "grid")
@@ -163,11 +163,7 @@ def sensor_label(preset: str, overrides: Mapping[str, Any]) -> str:
 def load_spec_file(path: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> SweepSpec:
     """Read a TOML sweep spec; ``overrides`` (e.g. from CLI flags) replace top-level keys."""
     path = Path(path)
-    where = str(path)
-    if not path.exists():
-        raise BadInput("sweep spec does not exist", source=where)
-    if path.is_dir():
-        raise BadInput("is a folder, expected a TOML sweep spec", source=where)
+    where = require_file(path, "a TOML sweep spec")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -185,9 +181,7 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> Sweep
 
     if not isinstance(data, Mapping):
         raise BadInput("sweep spec must be a table", source=where)
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise bad(unknown[0], f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+    _reject_unknown(data, _TOP_KEYS, "", bad)
 
     def str_list(key: str, required: bool = True, default=()) -> tuple[str, ...]:
         if key not in data:
@@ -279,6 +273,14 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> Sweep
                      evaluator_options=tuple(sorted(dict(opts).items())), name=name, source=where)
 
 
+def _reject_unknown(table: Mapping, known: set, prefix: str, bad) -> None:
+    """The first key of ``table`` not in ``known`` is an error naming it (``prefix.key``)."""
+    unknown = sorted(set(table) - known)
+    if unknown:
+        name = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        raise bad(name, f"unknown key (known: {', '.join(sorted(known))})")
+
+
 def _first_duplicate(items):
     seen = set()
     for x in items:
@@ -306,9 +308,7 @@ def _parse_sensors(v, bad) -> tuple[SensorBase, ...]:
             continue
         if not isinstance(item, Mapping):
             raise bad(key, f"must be a preset name or a table {{preset, overrides, label}}, got {item!r}")
-        unknown = sorted(set(item) - _SENSOR_KEYS)
-        if unknown:
-            raise bad(f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(sorted(_SENSOR_KEYS))})")
+        _reject_unknown(item, _SENSOR_KEYS, key, bad)
         preset = item.get("preset")
         if not isinstance(preset, str) or not preset:
             raise bad(f"{key}.preset", f"must be a preset name, got {preset!r}")
@@ -404,9 +404,7 @@ def _parse_vary(v, bad) -> tuple[Vary, ...]:
         key = f"vary[{i}]"
         if not isinstance(item, Mapping):
             raise bad(key, f"must be a table {{key, min, max, steps}} or {{key, values}}, got {item!r}")
-        unknown = sorted(set(item) - _VARY_KEYS)
-        if unknown:
-            raise bad(f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(sorted(_VARY_KEYS))})")
+        _reject_unknown(item, _VARY_KEYS, key, bad)
         k = item.get("key")
         if not isinstance(k, str) or not k:
             raise bad(f"{key}.key", f"must be a dotted sensor key such as 'noise.density_ug', got {k!r}")

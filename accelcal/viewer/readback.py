@@ -12,7 +12,7 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
-from ..errors import BadInput
+from ..errors import BadInput, require_file
 
 
 @dataclass
@@ -73,8 +73,7 @@ def _scalar(v):
 
 
 def read_recording(path: str | os.PathLike) -> RecordingContents:
-    if not os.path.exists(path):
-        raise BadInput("file does not exist", source=str(path))
+    require_file(path, "a .rrd recording")
     reader = RrdReader(path)
     out = RecordingContents(str(path))
     for chunk in reader.stream():
