@@ -6,10 +6,14 @@ initial weights for every method, for two networks (``--configs``): the paper's 
 x, y, z; P = 103, 3 residuals per sample) under ``configs``. Prints ONE JSON object
 with ``--json``:
 
-* ``ours_ms_per_iter``: wall ms per LM epoch of ``calib.lm.train_lm`` (normal
-  equations in chunks + damped solves + trial evaluations, rejected tries included),
-  over ``--iter-epochs`` epochs; it, the floor and torch-lm's step are measured in
-  ``--rounds`` interleaved rounds and the fastest of each counts (``details.rounds``);
+* ``ours_ms_per_iter``: wall ms per LM epoch of ``calib.lm.train_lm`` with its defaults
+  (MATLAB trainlm's mu x0.1 / x10 schedule; normal equations + damped solves + trial
+  evaluations, rejected tries included), over ``--iter-epochs`` epochs;
+  ``ours_ms_per_iter_nielsen`` the same with ``update="nielsen"``, which on this problem
+  needs one trial per epoch where trainlm's schedule needs two (``details.ours_tries_*``).
+  These, the floor and torch-lm's step are measured in ``--rounds`` interleaved rounds and
+  the fastest of each counts (``details.rounds``; ``ratios.*_median_round`` is the median
+  over rounds of each round's own ratio, the steadier number on a shared machine);
 * ``jtj_floor_ms``: one J^T J product of the same size (J formed beforehand, m x P
   float64, ``J.T @ J``): the floor of an LM iteration that forms J. Ours does not form
   J for one-hidden-layer networks (Kronecker-structured sums, ``calib.network``), so
@@ -184,7 +188,7 @@ def measure(name: str, args) -> dict:
     J = JT.T.contiguous()
     del JT
     dense = Problem(net, Xn, Tn, structured=False)
-    floor, per_iter, tlm, normeq, normeq_dense = [], [], [], [], []
+    floor, per_iter, per_iter_n, tlm, normeq, normeq_dense = [], [], [], [], [], []
     tl_note = None
     for _ in range(args.rounds):
         floor.append(median_ms(lambda: J.T @ J, 10))
@@ -192,11 +196,17 @@ def measure(name: str, args) -> dict:
         normeq_dense.append(median_ms(lambda: dense.normal_equations(p0), 5))
         short = train_lm(prob, p0, LMOptions(epochs=args.iter_epochs, max_fail=0, min_grad=0.0))
         per_iter.append(short.record[-1]["wall_s"] / max(1, short.iterations) * 1e3)
+        # the same trainer with Nielsen's damping update (an LMOptions mode): one trial per
+        # epoch where trainlm's x0.1 / x10 schedule spends two
+        short_n = train_lm(prob, p0, LMOptions(epochs=args.iter_epochs, max_fail=0, min_grad=0.0, update="nielsen"))
+        per_iter_n.append(short_n.record[-1]["wall_s"] / max(1, short_n.iterations) * 1e3)
         ms, tl_note = torch_lm(net, p0, prob.X, prob.T, repeat=3)
         if ms is not None:
             tlm.append(ms)
     del J, dense
     jtj_ms, ours_ms, normeq_ms, normeq_dense_ms = min(floor), min(per_iter), min(normeq), min(normeq_dense)
+    ours_n_ms = min(per_iter_n)
+    tries_n = sum(r["tries"] for r in short_n.record[1:]) / max(1, short_n.iterations)
     tl_ms = min(tlm) if tlm else None
 
     # the time-to-target trajectory
@@ -222,6 +232,7 @@ def measure(name: str, args) -> dict:
 
     return {
         "ours_ms_per_iter": ours_ms,
+        "ours_ms_per_iter_nielsen": ours_n_ms,
         "jtj_floor_ms": jtj_ms,
         "torch_lm_ms_per_step": tl_ms,
         "ours_s_to_target": ours_t,
@@ -231,6 +242,10 @@ def measure(name: str, args) -> dict:
         "adam_best_over_target_sse": adam_best / target,
         "ratios": {
             "iter_over_jtj_floor": ours_ms / jtj_ms,
+            "iter_over_jtj_floor_nielsen": ours_n_ms / jtj_ms,
+            # per round (each round measures both back to back), then the median over rounds
+            "iter_over_jtj_floor_median_round": float(np.median(np.array(per_iter) / np.array(floor))),
+            "iter_over_jtj_floor_nielsen_median_round": float(np.median(np.array(per_iter_n) / np.array(floor))),
             "torch_lm_over_ours_per_iter": None if tl_ms is None else tl_ms / ours_ms,
             "scipy_over_ours_to_target": None if (scipy_t is None or ours_t is None) else scipy_t / ours_t,
             "adam_over_ours_to_target": None if (adam_t is None or ours_t is None) else adam_t / ours_t,
@@ -239,8 +254,9 @@ def measure(name: str, args) -> dict:
             "samples": args.samples, "features": features, "axes": list(axes), "network": list(net.sizes),
             "n_params": net.n_params, "residuals": m, "threads": args.threads,
             "normal_equations_ms": normeq_ms, "normal_equations_dense_ms": normeq_dense_ms,
-            "structured": prob.structured, "ours_tries_per_iter": tries,
-            "rounds": {"jtj_floor_ms": floor, "ours_ms_per_iter": per_iter, "torch_lm_ms_per_step": tlm}, "ours_epochs": res.iterations,
+            "structured": prob.structured, "ours_tries_per_iter": tries, "ours_tries_per_iter_nielsen": tries_n,
+            "rounds": {"jtj_floor_ms": floor, "ours_ms_per_iter": per_iter, "ours_ms_per_iter_nielsen": per_iter_n,
+                       "torch_lm_ms_per_step": tlm}, "ours_epochs": res.iterations,
             "ours_final_sse": ours_final, "scipy_final_sse": scipy_final, "scipy_nfev": nfev,
             "target_sse": target, "adam_best_sse": adam_best, "adam_epochs": ad.iterations,
             "adam_stop": ad.stop_reason, "torch_lm": tl_note,
@@ -277,6 +293,7 @@ def main(argv=None):
         r = c["ratios"]
         c["goals_met"] = {
             "iter_over_jtj_floor": r["iter_over_jtj_floor"] <= goals["iter_over_jtj_floor_max"],
+            "iter_over_jtj_floor_nielsen": r["iter_over_jtj_floor_nielsen"] <= goals["iter_over_jtj_floor_max"],
             "torch_lm_over_ours": None if r["torch_lm_over_ours_per_iter"] is None
             else r["torch_lm_over_ours_per_iter"] >= goals["torch_lm_over_ours_min"],
             "scipy_over_ours": None if r["scipy_over_ours_to_target"] is None

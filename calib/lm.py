@@ -144,7 +144,8 @@ def train_lm(problem: Problem, p0: torch.Tensor, options: LMOptions = LMOptions(
             diag_max = torch.maximum(diag_max, torch.diagonal(A))
             D = diag_max.clamp_min(1e-12 * float(diag_max.max()) + 1e-300)
         else:
-            D = torch.ones_like(g)
+            D = 1.0    # identity damping: a scalar on the diagonal
+        neg_g = -g
         tries = 0
         accepted = False
         new_sse = sse
@@ -152,10 +153,11 @@ def train_lm(problem: Problem, p0: torch.Tensor, options: LMOptions = LMOptions(
             tries += 1
             M = A.clone()
             M.diagonal().add_(mu * D)
-            h, how = solve_spd(M, -g)
+            h, how = solve_spd(M, neg_g)
             fallbacks += how != "cholesky"
             p_new = p + h
-            new_sse = problem.sse(p_new) if bool(torch.isfinite(h).all()) else math.inf
+            # solve_spd's Cholesky answer is finite; its pinv fallback need not be
+            new_sse = problem.sse(p_new) if how == "cholesky" or bool(torch.isfinite(h).all()) else math.inf
             new_F = new_sse
             if bayes and math.isfinite(new_sse):
                 w = p_new - ref

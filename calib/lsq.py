@@ -8,12 +8,14 @@ numbers do not depend on the number of samples.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import torch
 
-from .network import MLP, assemble_normal_equations, chunk_rows, one_hidden_layer_normal_equations, scratch
+from .network import MLP, chunk_rows
+from .two_layer import TwoLayerSums
 
 DEFAULT_CHUNK_BYTES = 32 << 20
 
@@ -30,18 +32,29 @@ class TrainResult:
     info: dict = field(default_factory=dict)
 
 
+def scratch(ws: dict, name: str, shape, like: torch.Tensor) -> torch.Tensor:
+    """A contiguous ``shape`` view of the reusable buffer ``ws[name]`` (grown when too small):
+    fresh multi-MB tensors on every call cost a page fault per 4 kB."""
+    n = math.prod(shape)
+    flat = ws.get(name)
+    if flat is None or flat.numel() < n or flat.dtype != like.dtype or flat.device != like.device:
+        flat = ws[name] = torch.empty(n, dtype=like.dtype, device=like.device)
+    return flat[:n].view(*shape)
+
+
 class Problem:
     """Inputs ``X`` (n, n_in) and targets ``T`` (n, n_out) on one device, float64 by default.
 
     The data are held in the (features, samples) layout, cut into chunks whose Jacobian
     fits ``chunk_bytes``. The activations of the last parameters passed to :meth:`sse`
-    are kept when they fit ``cache_bytes``: LM and Gauss-Newton evaluate a trial step and,
-    when it is accepted, form the normal equations at exactly those parameters, so the
-    forward pass is not repeated.
+    are kept when they fit ``cache_bytes`` (with one hidden layer: the whole buffer of
+    :class:`calib.two_layer.TwoLayerSums`, P + 1 floats per sample for one output): LM and
+    Gauss-Newton evaluate a trial step and, when it is accepted, form the normal equations
+    at exactly those parameters, so the forward pass is not repeated.
     """
 
     def __init__(self, net: MLP, X, T, *, device="cpu", dtype=torch.float64,
-                 chunk_bytes: int = DEFAULT_CHUNK_BYTES, cache_bytes: int = 64 << 20,
+                 chunk_bytes: int = DEFAULT_CHUNK_BYTES, cache_bytes: int = 128 << 20,
                  structured: bool | None = None):
         self.net = net
         X = torch.as_tensor(X, dtype=dtype, device=device)
@@ -59,11 +72,10 @@ class Problem:
         hidden = sum(net.sizes[1:-1]) + net.n_out
         self._cacheable = self.n * hidden * X.element_size() <= cache_bytes
         self._cache: tuple[torch.Tensor, list] | None = None
-        # one hidden layer: J^T J from its Kronecker structure, J never formed (network.py)
         self._ws: dict = {}
         self.structured = (len(net.sizes) == 3) if structured is None else bool(structured)
-        if self.structured and len(net.sizes) != 3:
-            raise ValueError("structured normal equations need exactly one hidden layer")
+        # one hidden layer: J^T J from its Kronecker structure, J never formed (two_layer.py)
+        self._two = TwoLayerSums(net, self.XT, self.TT, self.rows, cache_bytes) if self.structured else None
 
     @property
     def m(self) -> int:
@@ -94,6 +106,8 @@ class Problem:
 
     def sse(self, p: torch.Tensor) -> float:
         """Sum of squared residuals, forward pass in chunks (activations kept for reuse)."""
+        if self._two is not None:
+            return self._two.sse(p)
         total = torch.zeros((), dtype=self.T.dtype, device=self.T.device)
         for s, e, _, yT in self._chunks(p, keep=True):
             r = torch.sub(yT, self.TT[:, s:e], out=self._scratch("r", yT.shape)).reshape(-1)
@@ -109,16 +123,11 @@ class Problem:
         J is the exact Jacobian of the residuals (network.MLP.jacobian_t); the full
         m x P matrix is never held, only one chunk of it. With one hidden layer
         (``structured``) not even that: the sums come from the Kronecker structure of J
-        (:func:`calib.network.one_hidden_layer_normal_equations`), whose cost does not grow
+        (:class:`calib.two_layer.TwoLayerSums`), whose cost does not grow
         with the number of outputs.
         """
-        if self.structured:
-            acc = None
-            for s, e, hs, yT in self._chunks(p, keep=False):
-                rT = torch.sub(yT, self.TT[:, s:e], out=self._scratch("r", yT.shape))
-                acc = one_hidden_layer_normal_equations(self.net, p, hs, rT, acc, self._ws)
-            A, g = assemble_normal_equations(self.net, p, acc)
-            return A, g, float(acc["ZZ"][-self.net.n_out:, -self.net.n_out:].diagonal().sum())
+        if self._two is not None:
+            return self._two.normal_equations(p)
         P = self.net.n_params
         dt, dev = self.T.dtype, self.T.device
         A = torch.zeros((P, P), dtype=dt, device=dev)

@@ -92,16 +92,20 @@ def test_structured_normal_equations_equal_dense_ones(sizes, kw):
     X = 1.4 * X
     p = init_weights(net, torch.Generator().manual_seed(2))
     p = p + 0.2 * torch.randn(p.shape, generator=torch.Generator().manual_seed(3), dtype=p.dtype)
-    fast = Problem(net, X, T, chunk_bytes=net.n_params * sizes[-1] * 8 * 123)   # several chunks
     dense = Problem(net, X, T, structured=False)
-    assert fast.structured and not dense.structured
-    A1, g1, s1 = fast.normal_equations(p)
     A2, g2, s2 = dense.normal_equations(p)
     y, J = net.forward_jacobian(p, torch.as_tensor(X))
     r = (y - torch.as_tensor(T)).reshape(-1)
     scale = float(A2.abs().max())
-    assert float((A1 - A2).abs().max()) < 1e-12 * scale and float((A2 - J.T @ J).abs().max()) < 1e-12 * scale
-    assert torch.allclose(g1, J.T @ r, rtol=1e-11, atol=1e-11) and abs(s1 - s2) < 1e-9 * s2
+    assert not dense.structured and float((A2 - J.T @ J).abs().max()) < 1e-12 * scale
+    # several chunks through one buffer (cache_bytes=0), and all samples in one kept buffer
+    for fast in (Problem(net, X, T, chunk_bytes=net.n_params * sizes[-1] * 8 * 123, cache_bytes=0),
+                 Problem(net, X, T)):
+        assert fast.structured
+        assert abs(fast.sse(p) - s2) < 1e-9 * s2      # a kept pass, then the sums from it
+        A1, g1, s1 = fast.normal_equations(p)
+        assert float((A1 - A2).abs().max()) < 1e-12 * scale
+        assert torch.allclose(g1, J.T @ r, rtol=1e-11, atol=1e-11) and abs(s1 - s2) < 1e-9 * s2
 
 
 def test_normal_equations_do_not_depend_on_chunking():
@@ -109,7 +113,7 @@ def test_normal_equations_do_not_depend_on_chunking():
     X, T = toy(1000, 2, n_out=2)
     p = init_weights(net, torch.Generator().manual_seed(0))
     big = Problem(net, X, T, chunk_bytes=1 << 30)
-    small = Problem(net, X, T, chunk_bytes=net.n_params * 2 * 8 * 37)   # 37 samples per chunk
+    small = Problem(net, X, T, chunk_bytes=net.n_params * 2 * 8 * 37, cache_bytes=0)   # 37 samples per chunk
     assert small.rows == 37 and big.rows >= 1000
     A1, g1, s1 = big.normal_equations(p)
     A2, g2, s2 = small.normal_equations(p)

@@ -1,0 +1,186 @@
+"""The one-hidden-layer network's least-squares fast path: forward passes into reused
+buffers and J^T J, J^T r from the Kronecker structure of J (J never formed).
+
+The default calibration network (the paper's 3-10-1, and the residual networks) has one
+tanh hidden layer. For it every LM epoch needs one forward pass per trial step and one
+set of normal equations at the accepted point, and both are memory-bound at the sizes
+that matter (tens of thousands of samples, tens of parameters). So the data live in the
+(features, samples) layout the GEMMs want, in buffers written in place:
+
+* ``xt`` = x~ = [clip(x); 1], the input with the bias row (constant: formed once);
+* ``Z`` = [h; 1; x (trained skip only); r]: the forward pass writes the hidden
+  activations h and the residuals r = y - t straight into it, so the output-layer
+  Jacobian and the gradient come from the same array without a copy;
+* ``U`` = g (x) x~ with g = 1 - h^2, its rows in the order of the first layer's parameters
+  (``U[k I + i] = g_k x_i`` for W_1[k, i], then ``U[H I + k] = g_k`` for b_1[k]), stacked
+  on ``Z`` in one buffer ``W = [U; Z]``. For one output the parameter vector
+  [W_1, b_1, W_2, b_2, S] is then in the order of the rows of W, and J^T J is the Gram
+  matrix of W scaled by v v^T (v = W_2[k] on the U rows, 1 on the Z rows): no permutation.
+
+Derivation (Gauss-Newton matrix of a two-layer perceptron; Hagan & Menhaj 1994, eq. 13;
+Martens & Grosse 2015, sec. 3, for the Kronecker structure): with W_2 (O, H) the output
+weights, d y_a / d W_1[k, i] = W_2[a, k] g_k x~_i and d y_a / d V[b, c] = [a == b] z_c
+(V = (W_2, b_2, S), z = [h; 1; x]). Summed over outputs and samples,
+
+    A_11[(k,i),(l,j)] = (W_2^T W_2)[k,l] * sum_s U_(k,i) U_(l,j)          E  = U U^T
+    A_12[(k,i),(a,c)] = W_2[a,k]        * sum_s U_(k,i) z_c              F  = U Z^T
+    A_22[(a,c),(b,d)] = [a == b]        * sum_s z_c z_d                  ZZ = Z Z^T
+    (J^T r)_1[(k,i)]  = sum_a W_2[a,k] sum_s U_(k,i) r_a                  (in F)
+    (J^T r)_2[(a,c)]  = sum_s r_a z_c,   r^T r                            (in ZZ)
+
+Two GEMMs, E = U U^T and [F; ZZ] = W Z^T, cost (H (I+1))^2 + (H (I+1) + n_z) n_z multiply-adds
+per sample (n_z = the rows of Z) whatever the number of outputs O, where the dense J^T J costs
+O P^2: 2 224 against 2 601 for the paper's 3-10-1 (P = 51), 6 076 against 31 827 for a 6-10-3.
+Measured there (20 000 samples, one thread): the two GEMMs take 0.87x the time of the dense
+J^T J, forming U 0.3x, a forward pass (mostly its tanh) 0.3x.
+"""
+from __future__ import annotations
+
+import torch
+
+from .network import MLP
+
+
+class TwoLayerSums:
+    """Forward passes and Kronecker-structured normal equations of a one-hidden-layer ``net``
+    on inputs ``XT`` (n_in, n) and targets ``TT`` (n_out, n).
+
+    When ``W`` for all n samples fits ``cache_bytes`` it spans them (one chunk), and after
+    :meth:`sse` at p the normal equations at p need no second forward pass (LM and
+    Gauss-Newton form them at exactly the trial point they accepted); otherwise it spans
+    ``rows`` samples and the data go through it chunk by chunk.
+    """
+
+    def __init__(self, net: MLP, XT: torch.Tensor, TT: torch.Tensor, rows: int, cache_bytes: int):
+        if len(net.sizes) != 3:
+            raise ValueError("structured normal equations need exactly one hidden layer")
+        self.net, self.XT, self.TT = net, XT, TT
+        I, H, O = net.sizes
+        n, dev = XT.shape[1], XT.device
+        self.trained_skip = net.skip and not net.fixed_skip
+        self.nu = (I + 1) * H                      # rows of U = parameters of the first layer
+        self.nz = H + 1 + (I if self.trained_skip else 0)
+        self.K = self.nu + O * self.nz             # parameters the sums cover
+        height = self.nu + self.nz + O
+        self.keep = height * n * XT.element_size() <= cache_bytes
+        width = n if self.keep else min(rows, n)
+        self.bounds = [(s, min(s + width, n)) for s in range(0, n, width)]
+        self.xt = torch.empty((I + 1, n), dtype=XT.dtype, device=dev)
+        self.xt[:I] = XT.clamp(-1.0, 1.0) if net.clamp else XT
+        self.xt[I] = 1.0
+        self.W = torch.empty((height, width), dtype=XT.dtype, device=dev)
+        self.W[self.nu + H] = 1.0
+        if self.trained_skip and self.keep:
+            self.W[self.nu + H + 1:self.nu + self.nz] = XT
+        self.G = XT.new_zeros((height, height))    # the Gram matrix W W^T (its E, F, ZZ blocks)
+        # [W_1 | b_1] (H, I+1) gathered from p in one op; the unit k of each row of U
+        self._w1b = torch.cat([torch.arange(H * I).view(H, I), H * I + torch.arange(H)[:, None]], 1).to(dev)
+        self._unit = torch.cat([torch.arange(H).repeat_interleave(I), torch.arange(H)]).to(dev)
+        self._o2 = self.nu                          # W_2 (O, H), then b_2 (O,), then S (O, I)
+        self._v = XT.new_ones(self.K)               # one output: v = [W_2[0, k(row)]; 1 ...]
+        if O > 1:   # parameter p sits at index inv[p] of the Kronecker order; K (a zero) for a fixed S
+            inv = torch.full((net.n_params,), self.K, dtype=torch.long)
+            inv[_kron_layout(net, self.nz)] = torch.arange(self.K)
+            self._inv = inv.to(dev)
+            self._Ak = XT.new_zeros((self.K + 1, self.K + 1))
+            self._gk = XT.new_zeros(self.K + 1)
+        self.state: torch.Tensor | None = None   # the parameters whose pass ``W`` holds (keep only)
+
+    def _output_weights(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        O, H = self.net.n_out, self.net.sizes[1]
+        return p[self._o2:self._o2 + O * H].view(O, H), p[self._o2 + O * H:self._o2 + O * H + O]
+
+    def _forward_chunk(self, p: torch.Tensor, W1b: torch.Tensor, s: int, e: int) -> torch.Tensor:
+        """Write h and r of samples s:e into Z; return their r^T r (a 0-d tensor)."""
+        H, nz, z = self.net.sizes[1], self.nz, self.W[self.nu:, :e - s]
+        W2, b2 = self._output_weights(p)
+        h = torch.mm(W1b, self.xt[:, s:e], out=z[:H]).tanh_()
+        r = torch.addmm(b2[:, None], W2, h, out=z[nz:])
+        if self.net.skip:
+            r.addmm_(self.net._trained_skip(p), self.XT[:, s:e])
+        r.sub_(self.TT[:, s:e])
+        if self.trained_skip and not self.keep:
+            z[H + 1:nz].copy_(self.XT[:, s:e])
+        return torch.dot(r[0], r[0]) if len(r) == 1 else sum(torch.dot(ra, ra) for ra in r)
+
+    def sse(self, p: torch.Tensor) -> float:
+        """r^T r at p (the pass is kept in ``W`` when it spans all samples)."""
+        W1b = torch.take(p, self._w1b)
+        self.state = None
+        total = sum(self._forward_chunk(p, W1b, s, e) for s, e in self.bounds)
+        if self.keep:
+            self.state = p.detach().clone()
+        return float(total)
+
+    def normal_equations(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, float]:
+        """(J^T J, J^T r, r^T r) at p in the parameter layout (rows of a fixed skip's S are 0)."""
+        I, H, O = self.net.sizes
+        nu, G = self.nu, self.G
+        fresh = not (self.keep and self.state is not None and torch.equal(self.state, p))
+        W1b = torch.take(p, self._w1b) if fresh else None
+        for n_chunk, (s, e) in enumerate(self.bounds):
+            if fresh:
+                self._forward_chunk(p, W1b, s, e)
+            W = self.W[:, :e - s]
+            U, z, x = W[:nu], W[nu:], self.xt[:, s:e]
+            # U[HI + k] = g_k = 1 - h_k^2 (the bias rows, x~_I = 1), then U[kI + i] = g_k x_i
+            g = torch.addcmul(x[I:I + 1], z[:H], z[:H], value=-1.0, out=U[H * I:])
+            torch.mul(g[:, None, :], x[None, :I, :], out=U[:H * I].view(H, I, e - s))
+            if n_chunk == 0:
+                torch.mm(U, U.T, out=G[:nu, :nu])
+                torch.mm(W, z.T, out=G[:, nu:])
+            else:
+                G[:nu, :nu].addmm_(U, U.T)
+                G[:, nu:].addmm_(W, z.T)
+        if fresh and self.keep:
+            self.state = p.detach().clone()
+        G[nu:, :nu] = G[:nu, nu:].T
+        A, grad = self._assemble(p) if O > 1 else self._assemble_one_output(p)
+        k = nu + self.nz
+        return A, grad, float(G[k, k] if O == 1 else G[k:, k:].diagonal().sum())
+
+    def _assemble_one_output(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One output: J = [v_U * U; Z]^T row by row, so J^T J = (W W^T) * v v^T on its first K
+        rows and columns, and J^T r = v * (W r^T), in the parameter order already."""
+        K, nu, G = self.K, self.nu, self.G
+        W2, _ = self._output_weights(p)
+        v = self._v
+        torch.index_select(W2[0], 0, self._unit, out=v[:nu])
+        A = p.new_zeros((self.net.n_params, self.net.n_params))
+        torch.mul(G[:K, :K], torch.outer(v, v), out=A[:K, :K])
+        grad = p.new_zeros(self.net.n_params)
+        torch.mul(G[:K, K], v, out=grad[:K])
+        return A, grad
+
+    def _assemble(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Several outputs: the blocks of the module docstring, written into a preallocated
+        Kronecker-order matrix with one zero row and column at the end, then gathered into the
+        parameter order in one pass (a fixed skip's parameters gather the zeros)."""
+        I, H, O = self.net.sizes
+        nz, nu, K, G = self.nz, self.nu, self.K, self.G
+        E, F, ZZ = G[:nu, :nu], G[:nu, nu:], G[nu:, nu:]
+        W2, _ = self._output_weights(p)
+        W2u = W2.T.index_select(0, self._unit)                       # (nu, O): W_2[a, k(row)]
+        Ak, gk = self._Ak, self._gk
+        M = W2.T @ W2
+        torch.mul(E, M.index_select(0, self._unit).index_select(1, self._unit), out=Ak[:nu, :nu])
+        torch.mul(F[:, None, :nz], W2u[:, :, None], out=Ak[:nu, nu:K].view(nu, O, nz))
+        Ak[nu:K, :nu] = Ak[:nu, nu:K].T
+        for a in range(O):
+            Ak[nu + a * nz:nu + (a + 1) * nz, nu + a * nz:nu + (a + 1) * nz] = ZZ[:nz, :nz]
+        torch.sum(F[:, nz:] * W2u, -1, out=gk[:nu])
+        gk[nu:K].view(O, nz).copy_(ZZ[nz:, :nz])
+        inv = self._inv
+        return Ak.index_select(0, inv).index_select(1, inv), gk.index_select(0, inv)
+
+
+def _kron_layout(net: MLP, nz: int) -> torch.Tensor:
+    """Parameter index of each Kronecker-order index [U rows ..., (a, c) ...]: the U rows are in
+    the first layer's parameter order already; per output a, c runs over z = [h; 1; x], i.e.
+    W_2[a, c], b_2[a], S[a, c - H - 1]."""
+    I, H, O = net.sizes
+    off2 = H * I + H
+    offS = off2 + O * H + O
+    second = [off2 + a * H + c if c < H else (off2 + O * H + a if c == H else offS + a * I + (c - H - 1))
+              for a in range(O) for c in range(nz)]
+    return torch.tensor(list(range(off2)) + second)
