@@ -151,9 +151,7 @@ def train_lm(problem: Problem, p0: torch.Tensor, options: LMOptions = LMOptions(
         new_sse = sse
         while mu <= o.mu_max:
             tries += 1
-            M = A.clone()
-            M.diagonal().add_(mu * D)
-            h, how = solve_spd(M, neg_g)
+            h, how = solve_spd(A, neg_g, mu * D)
             fallbacks += how != "cholesky"
             p_new = p + h
             # solve_spd's Cholesky answer is finite; its pinv fallback need not be

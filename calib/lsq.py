@@ -12,7 +12,9 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
+from scipy.linalg import lapack
 
 from .network import MLP, chunk_rows
 from .two_layer import TwoLayerSums
@@ -145,14 +147,33 @@ class Problem:
         return A, g, float(sse)
 
 
-def solve_spd(M: torch.Tensor, rhs: torch.Tensor) -> tuple[torch.Tensor, str]:
-    """Solve ``M x = rhs`` for symmetric positive (semi)definite ``M``.
+def solve_spd(M: torch.Tensor, rhs: torch.Tensor, shift: "float | torch.Tensor" = 0.0) -> tuple[torch.Tensor, str]:
+    """Solve ``(M + diag(shift)) x = rhs`` for symmetric positive (semi)definite ``M`` (not modified).
 
     Cholesky first (Golub & Van Loan, Matrix Computations, sec. 4.2); if the
     factorization fails (M numerically singular or indefinite), fall back to the
     pseudo-inverse through a symmetric eigendecomposition, which returns the
     minimum-norm least-squares solution. Returns the solution and the method used.
+    ``shift``: the LM damping mu D, a scalar or a vector.
     """
+    if M.device.type == "cpu" and M.dtype in (torch.float32, torch.float64) and not M.requires_grad:
+        # the same Cholesky through LAPACK ?posv called directly: one call where torch makes
+        # several (copy, shift, factor, solve, checks), 15-25 against 60-70 us for P = 51, and
+        # the LM trial loop solves about twice per epoch
+        a = M.numpy().copy()
+        a.reshape(-1)[::a.shape[0] + 1] += shift.numpy() if torch.is_tensor(shift) else shift
+        posv = lapack.dposv if M.dtype == torch.float64 else lapack.sposv
+        # a.T is the Fortran-order view LAPACK factors in place (M is symmetric: same matrix)
+        _, x, info = posv(a.T, rhs.numpy(), lower=1, overwrite_a=1)
+        if info == 0 and np.isfinite(x).all():
+            return torch.from_numpy(x), "cholesky"
+    return _solve_spd_torch(M, rhs, shift)
+
+
+def _solve_spd_torch(M: torch.Tensor, rhs: torch.Tensor, shift) -> tuple[torch.Tensor, str]:
+    """:func:`solve_spd` in torch ops, for any device."""
+    M = M.clone()
+    M.diagonal().add_(shift)
     L, info = torch.linalg.cholesky_ex(M)
     if int(info) == 0:
         x = torch.cholesky_solve(rhs[:, None], L)[:, 0]

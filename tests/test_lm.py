@@ -7,7 +7,7 @@ import torch
 from calib.first_order import AdamOptions, GDOptions, mse_and_grad, train_adam, train_gd
 from calib.gauss_newton import GNOptions, train_gn
 from calib.lm import LMOptions, train_lm
-from calib.lsq import Problem, solve_spd
+from calib.lsq import Problem, _solve_spd_torch, solve_spd
 from calib.network import MLP, init_weights
 
 
@@ -135,6 +135,21 @@ def test_solve_spd_falls_back_on_singular_matrix():
     assert torch.allclose(M @ x, rhs, atol=1e-9)
     x2, how2 = solve_spd(M + torch.eye(6), rhs)
     assert how2 == "cholesky" and torch.allclose((M + torch.eye(6)) @ x2, rhs, atol=1e-10)
+
+
+@pytest.mark.parametrize("shift", [0.3, torch.linspace(0.1, 2.0, 6, dtype=torch.float64)])
+def test_solve_spd_shift_lapack_equals_torch_path(shift):
+    """The damped solve (M + diag(shift)) x = rhs: LAPACK posv on the CPU == the torch path
+    (the one other devices take) == a dense solve; M itself is left alone."""
+    rng = np.random.default_rng(1)
+    B = torch.as_tensor(rng.normal(size=(6, 9)))
+    M, rhs = B @ B.T, torch.as_tensor(rng.normal(size=6))
+    M0 = M.clone()
+    x, how = solve_spd(M, rhs, shift)
+    xt, how_t = _solve_spd_torch(M, rhs, shift)
+    ref = torch.linalg.solve(M + torch.diag(torch.as_tensor(shift, dtype=M.dtype).expand(6)), rhs)
+    assert how == how_t == "cholesky" and torch.equal(M, M0)
+    assert torch.allclose(x, ref, rtol=1e-12, atol=1e-13) and torch.allclose(xt, ref, rtol=1e-12, atol=1e-13)
 
 
 def test_linear_model_gn_and_lm_reach_least_squares_solution():
