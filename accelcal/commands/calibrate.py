@@ -35,7 +35,9 @@ def add_arguments(p):
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     p.add_argument("--damping", default="identity", choices=("identity", "marquardt"),
                    help="LM damping matrix: mu*I (trainlm) or mu*diag(J^T J) (Marquardt)")
-    p.add_argument("--update", default="trainlm", choices=("trainlm", "nielsen"), help="LM damping update rule")
+    p.add_argument("--update", default="trainlm", choices=("trainlm", "nielsen"),
+                   help="LM damping update rule: MATLAB trainlm's mu x0.1 / x10 (default; about two trial "
+                        "steps per epoch near convergence) or Nielsen's gain ratio (about one)")
     p.add_argument("--epochs", type=int, default=None, help="iteration cap for the network trainers")
 
 
