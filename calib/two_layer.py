@@ -36,6 +36,8 @@ J^T J, forming U 0.3x, a forward pass (mostly its tanh) 0.3x.
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import torch
 
 from .network import MLP
@@ -77,79 +79,99 @@ class TwoLayerSums:
         self._w1b = torch.cat([torch.arange(H * I).view(H, I), H * I + torch.arange(H)[:, None]], 1).to(dev)
         self._unit = torch.cat([torch.arange(H).repeat_interleave(I), torch.arange(H)]).to(dev)
         self._o2 = self.nu                          # W_2 (O, H), then b_2 (O,), then S (O, I)
-        self._v = XT.new_ones(self.K)               # one output: v = [W_2[0, k(row)]; 1 ...]
-        if O > 1:   # parameter p sits at index inv[p] of the Kronecker order; K (a zero) for a fixed S
-            inv = torch.full((net.n_params,), self.K, dtype=torch.long)
-            inv[_kron_layout(net, self.nz)] = torch.arange(self.K)
+        nu, K, G = self.nu, self.K, self.G
+        self._G_E, self._G_F, self._G_low, self._G_upT = G[:nu, :nu], G[:, nu:], G[nu:, :nu], G[:nu, nu:].T
+        self._chunks: dict = {}
+        if O == 1:   # J^T J and J^T r are blocks of G scaled by v = [W_2[0, k(row)]; 1 ...]
+            self._v = XT.new_ones(K)
+            self._v_u = self._v[:nu]
+            self._G_KK, self._G_Kr, self._G_rr = G[:K, :K], G[:K, K], G[K, K]   # row K of W is r
+        else:        # parameter p sits at index inv[p] of the Kronecker order; K (a zero) for a fixed S
+            inv = torch.full((net.n_params,), K, dtype=torch.long)
+            inv[_kron_layout(net, self.nz)] = torch.arange(K)
             self._inv = inv.to(dev)
-            self._Ak = XT.new_zeros((self.K + 1, self.K + 1))
-            self._gk = XT.new_zeros(self.K + 1)
+            self._Ak = XT.new_zeros((K + 1, K + 1))
+            self._gk = XT.new_zeros(K + 1)
         self.state: torch.Tensor | None = None   # the parameters whose pass ``W`` holds (keep only)
 
     def _output_weights(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        O, H = self.net.n_out, self.net.sizes[1]
-        return p[self._o2:self._o2 + O * H].view(O, H), p[self._o2 + O * H:self._o2 + O * H + O]
+        """W_2 (O, H) and b_2 as a column (O, 1), views into p."""
+        O, H, k = self.net.n_out, self.net.sizes[1], self._o2
+        return p[k:k + O * H].view(O, H), p[k + O * H:k + O * H + O].view(O, 1)
 
-    def _forward_chunk(self, p: torch.Tensor, W1b: torch.Tensor, s: int, e: int) -> torch.Tensor:
-        """Write h and r of samples s:e into Z; return their r^T r (a 0-d tensor)."""
-        H, nz, z = self.net.sizes[1], self.nz, self.W[self.nu:, :e - s]
+    def _chunk(self, s: int, e: int) -> SimpleNamespace:
+        """The views of the buffers for samples s:e, made once (each slice costs a few us, and an
+        LM epoch would otherwise make some fifty)."""
+        c = self._chunks.get((s, e))
+        if c is None:
+            I, H, O = self.net.sizes
+            nu, nz = self.nu, self.nz
+            W, x = self.W[:, :e - s], self.xt[:, s:e]
+            U, z = W[:nu], W[nu:]
+            g = U[H * I:]
+            c = self._chunks[(s, e)] = SimpleNamespace(
+                W=W, U=U, UT=U.T, zT=z.T, h=z[:H], r=z[nz:], r0=z[nz], zx=z[H + 1:nz], xt=x, ones=x[I:I + 1],
+                g=g, g3=g[:, None, :], x3=x[None, :I, :], Ugx=U[:H * I].view(H, I, e - s),
+                XT=self.XT[:, s:e], TT=self.TT[:, s:e])
+        return c
+
+    def _forward_chunk(self, p: torch.Tensor, W1b: torch.Tensor, c: SimpleNamespace) -> torch.Tensor:
+        """Write h and r of one chunk into Z; return their r^T r (a 0-d tensor)."""
         W2, b2 = self._output_weights(p)
-        h = torch.mm(W1b, self.xt[:, s:e], out=z[:H]).tanh_()
-        r = torch.addmm(b2[:, None], W2, h, out=z[nz:])
+        h = torch.mm(W1b, c.xt, out=c.h).tanh_()
+        r = torch.addmm(b2, W2, h, out=c.r)
         if self.net.skip:
-            r.addmm_(self.net._trained_skip(p), self.XT[:, s:e])
-        r.sub_(self.TT[:, s:e])
+            r.addmm_(self.net._trained_skip(p), c.XT)
+        r.sub_(c.TT)
         if self.trained_skip and not self.keep:
-            z[H + 1:nz].copy_(self.XT[:, s:e])
-        return torch.dot(r[0], r[0]) if len(r) == 1 else sum(torch.dot(ra, ra) for ra in r)
+            c.zx.copy_(c.XT)
+        return torch.dot(c.r0, c.r0) if len(r) == 1 else sum(torch.dot(ra, ra) for ra in r)
 
     def sse(self, p: torch.Tensor) -> float:
         """r^T r at p (the pass is kept in ``W`` when it spans all samples)."""
         W1b = torch.take(p, self._w1b)
         self.state = None
-        total = sum(self._forward_chunk(p, W1b, s, e) for s, e in self.bounds)
+        total = sum(self._forward_chunk(p, W1b, self._chunk(s, e)) for s, e in self.bounds)
         if self.keep:
             self.state = p.detach().clone()
         return float(total)
 
     def normal_equations(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, float]:
         """(J^T J, J^T r, r^T r) at p in the parameter layout (rows of a fixed skip's S are 0)."""
-        I, H, O = self.net.sizes
-        nu, G = self.nu, self.G
+        O = self.net.n_out
+        E, F = self._G_E, self._G_F
         fresh = not (self.keep and self.state is not None and torch.equal(self.state, p))
         W1b = torch.take(p, self._w1b) if fresh else None
         for n_chunk, (s, e) in enumerate(self.bounds):
+            c = self._chunk(s, e)
             if fresh:
-                self._forward_chunk(p, W1b, s, e)
-            W = self.W[:, :e - s]
-            U, z, x = W[:nu], W[nu:], self.xt[:, s:e]
+                self._forward_chunk(p, W1b, c)
             # U[HI + k] = g_k = 1 - h_k^2 (the bias rows, x~_I = 1), then U[kI + i] = g_k x_i
-            g = torch.addcmul(x[I:I + 1], z[:H], z[:H], value=-1.0, out=U[H * I:])
-            torch.mul(g[:, None, :], x[None, :I, :], out=U[:H * I].view(H, I, e - s))
+            torch.addcmul(c.ones, c.h, c.h, value=-1.0, out=c.g)
+            torch.mul(c.g3, c.x3, out=c.Ugx)
             if n_chunk == 0:
-                torch.mm(U, U.T, out=G[:nu, :nu])
-                torch.mm(W, z.T, out=G[:, nu:])
+                torch.mm(c.U, c.UT, out=E)
+                torch.mm(c.W, c.zT, out=F)
             else:
-                G[:nu, :nu].addmm_(U, U.T)
-                G[:, nu:].addmm_(W, z.T)
+                E.addmm_(c.U, c.UT)
+                F.addmm_(c.W, c.zT)
         if fresh and self.keep:
             self.state = p.detach().clone()
-        G[nu:, :nu] = G[:nu, nu:].T
+        self._G_low.copy_(self._G_upT)
         A, grad = self._assemble(p) if O > 1 else self._assemble_one_output(p)
-        k = nu + self.nz
-        return A, grad, float(G[k, k] if O == 1 else G[k:, k:].diagonal().sum())
+        k = self.nu + self.nz    # the rows of r
+        return A, grad, float(self._G_rr if O == 1 else self.G[k:, k:].diagonal().sum())
 
     def _assemble_one_output(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """One output: J = [v_U * U; Z]^T row by row, so J^T J = (W W^T) * v v^T on its first K
         rows and columns, and J^T r = v * (W r^T), in the parameter order already."""
-        K, nu, G = self.K, self.nu, self.G
-        W2, _ = self._output_weights(p)
-        v = self._v
-        torch.index_select(W2[0], 0, self._unit, out=v[:nu])
-        A = p.new_zeros((self.net.n_params, self.net.n_params))
-        torch.mul(G[:K, :K], torch.outer(v, v), out=A[:K, :K])
-        grad = p.new_zeros(self.net.n_params)
-        torch.mul(G[:K, K], v, out=grad[:K])
+        K, P, v = self.K, self.net.n_params, self._v
+        torch.index_select(p[self._o2:self._o2 + self.net.sizes[1]], 0, self._unit, out=self._v_u)   # W_2[0]
+        if K == P:
+            return torch.mul(self._G_KK, torch.outer(v, v)), torch.mul(self._G_Kr, v)
+        A, grad = p.new_zeros((P, P)), p.new_zeros(P)      # a fixed skip's S: zero rows
+        torch.mul(self._G_KK, torch.outer(v, v), out=A[:K, :K])
+        torch.mul(self._G_Kr, v, out=grad[:K])
         return A, grad
 
     def _assemble(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
