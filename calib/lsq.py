@@ -158,8 +158,8 @@ def solve_spd(M: torch.Tensor, rhs: torch.Tensor, shift: "float | torch.Tensor" 
     """
     if M.device.type == "cpu" and M.dtype in (torch.float32, torch.float64) and not M.requires_grad:
         # the same Cholesky through LAPACK ?posv called directly: one call where torch makes
-        # several (copy, shift, factor, solve, checks), 15-25 against 60-70 us for P = 51, and
-        # the LM trial loop solves about twice per epoch
+        # several (copy, shift, factor, solve, checks); measured 29-37 against 60-70 us for the
+        # whole solve at P = 51, and the LM trial loop solves about twice per epoch
         a = M.numpy().copy()
         a.reshape(-1)[::a.shape[0] + 1] += shift.numpy() if torch.is_tensor(shift) else shift
         posv = lapack.dposv if M.dtype == torch.float64 else lapack.sposv
