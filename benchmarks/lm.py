@@ -28,7 +28,7 @@ with ``--json``:
 * ``adam_s_to_best`` / ``adam_best_over_target_sse``: Adam's time to its own best SSE
   within ``--adam-epochs`` and how far that best is above the target (``adam_s_to_target``
   is null when Adam never reaches the target);
-* ``peak_mem_2m_mb``: peak resident memory (``ru_maxrss``) of a fresh subprocess that
+* ``peak_mem_2m_mb``: peak resident memory (``VmHWM``) of a fresh subprocess that
   builds a 2-million-sample problem and runs 2 LM epochs; ``peak_mem_2m_train_mb`` is
   the part added by training (peak minus the RSS just before it).
 
@@ -148,17 +148,21 @@ MEM_SCRIPT = textwrap.dedent("""
     net = MLP((3, 10, 1))
     prob = Problem(net, X, T)
     del X, T
-    def rss_mb():
+    def status_mb(key):
         with open("/proc/self/status") as fh:
             for line in fh:
-                if line.startswith("VmRSS:"):
+                if line.startswith(key + ":"):
                     return int(line.split()[1]) / 1024.0
-    before = rss_mb()
+    before = status_mb("VmRSS")
     p0 = init_weights(net, torch.Generator().manual_seed(0))
     t0 = time.perf_counter()
     res = train_lm(prob, p0, LMOptions(epochs=2, max_fail=0, min_grad=0.0))
     wall = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    # VmHWM, not ru_maxrss: Linux carries ru_maxrss across exec, so a child's reads at least the
+    # parent's RSS at the fork (this benchmark's own ~750 MB); VmHWM belongs to the new image
+    peak = status_mb("VmHWM")
+    if peak is None:   # no /proc (not Linux): the rusage figure, an upper bound
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(json.dumps({{"peak_mb": peak, "before_train_mb": before, "ms_per_iter": wall / max(1, res.iterations) * 1e3,
                       "chunk_rows": prob.rows}}))
 """)
@@ -306,7 +310,7 @@ def main(argv=None):
     out["configs"] = configs
     out["details"] = dict(first["details"], peak_mem=mem if mem is not None else mem_err,
                           peak_mem_2m_train_mb=None if mem is None else mem["peak_mb"] - mem["before_train_mb"],
-                          peak_mem_method="ru_maxrss of a fresh subprocess (python + torch + 2M-sample problem + "
+                          peak_mem_method="VmHWM of a fresh subprocess (python + torch + 2M-sample problem + "
                                           "2 LM epochs); train part = peak - VmRSS just before training")
     if args.json:
         print(json.dumps(out))

@@ -3,7 +3,7 @@ buffers and J^T J, J^T r from the Kronecker structure of J (J never formed).
 
 The default calibration network (the paper's 3-10-1, and the residual networks) has one
 tanh hidden layer. For it every LM epoch needs one forward pass per trial step and one
-set of normal equations at the accepted point, and both are memory-bound at the sizes
+set of normal equations at the accepted point, and both stream every sample at the sizes
 that matter (tens of thousands of samples, tens of parameters). So the data live in the
 (features, samples) layout the GEMMs want, in buffers written in place:
 
@@ -28,11 +28,14 @@ weights, d y_a / d W_1[k, i] = W_2[a, k] g_k x~_i and d y_a / d V[b, c] = [a == 
     (J^T r)_1[(k,i)]  = sum_a W_2[a,k] sum_s U_(k,i) r_a                  (in F)
     (J^T r)_2[(a,c)]  = sum_s r_a z_c,   r^T r                            (in ZZ)
 
-Two GEMMs, E = U U^T and [F; ZZ] = W Z^T, cost (H (I+1))^2 + (H (I+1) + n_z) n_z multiply-adds
-per sample (n_z = the rows of Z) whatever the number of outputs O, where the dense J^T J costs
-O P^2: 2 224 against 2 601 for the paper's 3-10-1 (P = 51), 6 076 against 31 827 for a 6-10-3.
-Measured there (20 000 samples, one thread): the two GEMMs take 0.87x the time of the dense
-J^T J, forming U 0.3x, a forward pass (mostly its tanh) 0.3x.
+All of it is in the Gram matrix G = W W^T, and only its lower triangle is computed, in
+column panels G[s:, s:e] = W[s:] W[s:e]^T of ``PANEL`` columns (a GEMM each; the upper
+triangle is then gathered from the lower one, so J^T J is symmetric to the bit). With n_W the
+rows of W that costs sum over panels of (n_W - s)(e - s) multiply-adds per sample whatever
+the number of outputs O, where the dense J^T J costs O P^2: 1 936 against 2 601 for the
+paper's 3-10-1 (P = 51, n_W = 52), 4 464 against 31 827 for a 6-10-3 (n_W = 84).
+Measured there (20 000 samples, one thread): the panel GEMMs take 0.69x the time of the
+dense J^T J, forming U 0.2x, a forward pass (mostly its tanh) 0.22x.
 """
 from __future__ import annotations
 
@@ -41,6 +44,12 @@ from types import SimpleNamespace
 import torch
 
 from .network import MLP
+
+# column width of the Gram panels: at 20 000 samples, one thread, the panelled W W^T of the
+# paper's 3-10-1 (52 rows) took 1.25 ms against 1.48 for E = U U^T plus [F; ZZ] = W Z^T and
+# 1.70 for a plain W W^T; of the 6-10-3 (84 rows) 2.64 against 3.94 (24 was the best width
+# for both among multiples of 8, MKL's register block in float64)
+PANEL = 24
 
 
 class TwoLayerSums:
@@ -74,18 +83,25 @@ class TwoLayerSums:
         self.W[self.nu + H] = 1.0
         if self.trained_skip and self.keep:
             self.W[self.nu + H + 1:self.nu + self.nz] = XT
-        self.G = XT.new_zeros((height, height))    # the Gram matrix W W^T (its E, F, ZZ blocks)
+        # the Gram matrix W W^T (its E, F, ZZ blocks), its lower triangle in column panels:
+        # G[s:, s:e] = W[s:] W[s:e]^T skips most of the upper triangle a single W W^T computes
+        self.G = XT.new_zeros((height, height))
+        cuts = list(range(0, height, PANEL)) + [height]
+        self._panels = [(self.G[s:, s:e], s, e) for s, e in zip(cuts[:-1], cuts[1:])]
+        i = torch.arange(height)
+        lo, hi = torch.maximum(i[:, None], i[None, :]), torch.minimum(i[:, None], i[None, :])
+        self._sym = (lo * height + hi).to(dev)      # G from its lower triangle, in one gather
         # [W_1 | b_1] (H, I+1) gathered from p in one op; the unit k of each row of U
         self._w1b = torch.cat([torch.arange(H * I).view(H, I), H * I + torch.arange(H)[:, None]], 1).to(dev)
         self._unit = torch.cat([torch.arange(H).repeat_interleave(I), torch.arange(H)]).to(dev)
         self._o2 = self.nu                          # W_2 (O, H), then b_2 (O,), then S (O, I)
         nu, K, G = self.nu, self.K, self.G
-        self._G_E, self._G_F, self._G_low, self._G_upT = G[:nu, :nu], G[:, nu:], G[nu:, :nu], G[:nu, nu:].T
         self._chunks: dict = {}
         if O == 1:   # J^T J and J^T r are blocks of G scaled by v = [W_2[0, k(row)]; 1 ...]
             self._v = XT.new_ones(K)
             self._v_u = self._v[:nu]
-            self._G_KK, self._G_Kr, self._G_rr = G[:K, :K], G[:K, K], G[K, K]   # row K of W is r
+            self._sym_KK = self._sym[:K, :K].contiguous()
+            self._G_Kr, self._G_rr = G[K, :K], G[K, K]   # row K of W is r (below the diagonal)
         else:        # parameter p sits at index inv[p] of the Kronecker order; K (a zero) for a fixed S
             inv = torch.full((net.n_params,), K, dtype=torch.long)
             inv[_kron_layout(net, self.nz)] = torch.arange(K)
@@ -112,7 +128,8 @@ class TwoLayerSums:
             c = self._chunks[(s, e)] = SimpleNamespace(
                 W=W, U=U, UT=U.T, zT=z.T, h=z[:H], r=z[nz:], r0=z[nz], zx=z[H + 1:nz], xt=x, ones=x[I:I + 1],
                 g=g, g3=g[:, None, :], x3=x[None, :I, :], Ugx=U[:H * I].view(H, I, e - s),
-                XT=self.XT[:, s:e], TT=self.TT[:, s:e])
+                XT=self.XT[:, s:e], TT=self.TT[:, s:e],
+                panels=[(Gp, W[a:], W[a:b].T) for Gp, a, b in self._panels])
         return c
 
     def _forward_chunk(self, p: torch.Tensor, W1b: torch.Tensor, c: SimpleNamespace) -> torch.Tensor:
@@ -139,7 +156,6 @@ class TwoLayerSums:
     def normal_equations(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, float]:
         """(J^T J, J^T r, r^T r) at p in the parameter layout (rows of a fixed skip's S are 0)."""
         O = self.net.n_out
-        E, F = self._G_E, self._G_F
         fresh = not (self.keep and self.state is not None and torch.equal(self.state, p))
         W1b = torch.take(p, self._w1b) if fresh else None
         for n_chunk, (s, e) in enumerate(self.bounds):
@@ -149,15 +165,13 @@ class TwoLayerSums:
             # U[HI + k] = g_k = 1 - h_k^2 (the bias rows, x~_I = 1), then U[kI + i] = g_k x_i
             torch.addcmul(c.ones, c.h, c.h, value=-1.0, out=c.g)
             torch.mul(c.g3, c.x3, out=c.Ugx)
-            if n_chunk == 0:
-                torch.mm(c.U, c.UT, out=E)
-                torch.mm(c.W, c.zT, out=F)
-            else:
-                E.addmm_(c.U, c.UT)
-                F.addmm_(c.W, c.zT)
+            for (Gp, Wp, WpT) in c.panels:
+                if n_chunk == 0:
+                    torch.mm(Wp, WpT, out=Gp)
+                else:
+                    Gp.addmm_(Wp, WpT)
         if fresh and self.keep:
             self.state = p.detach().clone()
-        self._G_low.copy_(self._G_upT)
         A, grad = self._assemble(p) if O > 1 else self._assemble_one_output(p)
         k = self.nu + self.nz    # the rows of r
         return A, grad, float(self._G_rr if O == 1 else self.G[k:, k:].diagonal().sum())
@@ -168,9 +182,9 @@ class TwoLayerSums:
         K, P, v = self.K, self.net.n_params, self._v
         torch.index_select(p[self._o2:self._o2 + self.net.sizes[1]], 0, self._unit, out=self._v_u)   # W_2[0]
         if K == P:
-            return torch.mul(self._G_KK, torch.outer(v, v)), torch.mul(self._G_Kr, v)
+            return torch.take(self.G, self._sym_KK).mul_(torch.outer(v, v)), torch.mul(self._G_Kr, v)
         A, grad = p.new_zeros((P, P)), p.new_zeros(P)      # a fixed skip's S: zero rows
-        torch.mul(self._G_KK, torch.outer(v, v), out=A[:K, :K])
+        torch.mul(torch.take(self.G, self._sym_KK), torch.outer(v, v), out=A[:K, :K])
         torch.mul(self._G_Kr, v, out=grad[:K])
         return A, grad
 
@@ -179,7 +193,8 @@ class TwoLayerSums:
         Kronecker-order matrix with one zero row and column at the end, then gathered into the
         parameter order in one pass (a fixed skip's parameters gather the zeros)."""
         I, H, O = self.net.sizes
-        nz, nu, K, G = self.nz, self.nu, self.K, self.G
+        nz, nu, K = self.nz, self.nu, self.K
+        G = torch.take(self.G, self._sym)
         E, F, ZZ = G[:nu, :nu], G[:nu, nu:], G[nu:, nu:]
         W2, _ = self._output_weights(p)
         W2u = W2.T.index_select(0, self._unit)                       # (nu, O): W_2[a, k(row)]

@@ -83,10 +83,11 @@ def test_fixed_skip_weights_are_left_alone(trainer):
 
 @pytest.mark.parametrize("sizes,kw", [((3, 10, 1), {}), ((6, 4, 3), {"skip": True}),
                                       ((6, 4, 3), {"skip": True, "fixed_skip": True, "clamp": True}),
-                                      ((2, 7, 2), {"clamp": True})])
+                                      ((2, 7, 2), {"clamp": True}), ((1, 3, 1), {}), ((6, 10, 3), {})])
 def test_structured_normal_equations_equal_dense_ones(sizes, kw):
     """The Kronecker-structured J^T J, J^T r of a one-hidden-layer net == the dense products of
-    the explicit Jacobian (inputs partly outside [-1, 1], so the clamp is exercised)."""
+    the explicit Jacobian (inputs partly outside [-1, 1], so the clamp is exercised). The sizes
+    give Gram buffers of 11 to 84 rows: one Gram panel, and several with a partial last one."""
     net = MLP(sizes, **kw)
     X, T = toy(700, 4, n_in=sizes[0], n_out=sizes[-1])
     X = 1.4 * X
@@ -104,6 +105,7 @@ def test_structured_normal_equations_equal_dense_ones(sizes, kw):
         assert fast.structured
         assert abs(fast.sse(p) - s2) < 1e-9 * s2      # a kept pass, then the sums from it
         A1, g1, s1 = fast.normal_equations(p)
+        assert torch.equal(A1, A1.T)       # built from one triangle: symmetric to the bit
         assert float((A1 - A2).abs().max()) < 1e-12 * scale
         assert torch.allclose(g1, J.T @ r, rtol=1e-11, atol=1e-11) and abs(s1 - s2) < 1e-9 * s2
 
