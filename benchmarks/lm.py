@@ -277,7 +277,7 @@ def main(argv=None):
     ap.add_argument("--adam-epochs", type=int, default=5000)
     ap.add_argument("--mem-samples", type=int, default=2_000_000)
     ap.add_argument("--skip-mem", action="store_true")
-    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the per-iteration timings")
+    ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds of the per-iteration timings")
     ap.add_argument("--iter-epochs", type=int, default=30, help="LM epochs per round for ours_ms_per_iter")
     ap.add_argument("--scipy-configs", default="paper_3_10_1",
                     help="networks on which scipy's least_squares(method='lm') is run (slow on large Jacobians)")
