@@ -125,6 +125,11 @@ class CalibrationModel:
         model's (a model trained on another feature set or other axes is a BadInput)."""
         path = Path(path)
         where = require_file(path, "a .npz model file")
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+        if head != b"PK\x03\x04":   # np.load would try the file as a pickle and say so, misleadingly
+            raise BadInput(f"not a readable model file: not an .npz (zip) archive, it starts with {head!r} "
+                           "(`accelcal calibrate --save MODEL.npz` writes one)", source=where)
         try:
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}

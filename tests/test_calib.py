@@ -149,6 +149,13 @@ def test_model_bad_files(tmp_path, drive):
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(BadInput, match="not a readable model"):
         CalibrationModel.load(tmp_path / "junk.npz")
+    (tmp_path / "drive.npz").write_bytes(b"PAR1" + bytes(100))   # a Parquet file given as the model
+    with pytest.raises(BadInput, match="not an .npz .zip. archive, it starts with b'PAR1'") as exc:
+        CalibrationModel.load(tmp_path / "drive.npz")
+    assert "pickle" not in str(exc.value)
+    (tmp_path / "broken.npz").write_bytes(b"PK\x03\x04" + bytes(100))   # zip magic, broken archive
+    with pytest.raises(BadInput, match="not a readable model file"):
+        CalibrationModel.load(tmp_path / "broken.npz")
     with pytest.raises(BadInput, match="does not exist"):
         CalibrationModel.load(tmp_path / "missing.npz")
     # tampered weights: wrong length
