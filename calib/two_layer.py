@@ -126,7 +126,7 @@ class TwoLayerSums:
             U, z = W[:nu], W[nu:]
             g = U[H * I:]
             c = self._chunks[(s, e)] = SimpleNamespace(
-                W=W, U=U, UT=U.T, zT=z.T, h=z[:H], r=z[nz:], r0=z[nz], zx=z[H + 1:nz], xt=x, ones=x[I:I + 1],
+                W=W, h=z[:H], r=z[nz:], r0=z[nz], zx=z[H + 1:nz], xt=x, ones=x[I:I + 1],
                 g=g, g3=g[:, None, :], x3=x[None, :I, :], Ugx=U[:H * I].view(H, I, e - s),
                 XT=self.XT[:, s:e], TT=self.TT[:, s:e],
                 panels=[(Gp, W[a:], W[a:b].T) for Gp, a, b in self._panels])
