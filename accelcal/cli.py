@@ -29,7 +29,7 @@ import traceback
 
 from accelcal import __version__
 from accelcal.core import progress
-from accelcal.core.errors import BadInput, NotImplementedYet
+from accelcal.core.errors import BadInput
 
 COMMANDS = ("demo", "drive", "calibrate", "apply", "paper", "allan", "stress", "view",
             "scenarios", "sensors", "drives", "import")
@@ -112,8 +112,6 @@ def main(argv: list[str] | None = None) -> int:
         result = mod.run(args)
     except BadInput as exc:
         return fail(2, f"accelcal {args.command}: error: {exc}", field=exc.field, source=exc.source)
-    except NotImplementedYet as exc:
-        return fail(1, f"accelcal {args.command}: not implemented yet: {exc}")
     except KeyboardInterrupt:
         return fail(130, f"accelcal {args.command}: interrupted")
     except Exception as exc:  # internal error: short message, traceback on request

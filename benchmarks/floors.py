@@ -55,7 +55,8 @@ import torch
 from accelcal.core.cache import Cache
 from accelcal.core.vocab import AXES
 
-from accelcal.calib.api import calibrate, floor_ratio
+from accelcal.calib.api import calibrate
+from accelcal.calib.report import floor_ratio
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.sim.pipeline import generate_drive
 

@@ -32,7 +32,6 @@ and ``wall_s``. Ratios are measured in the same run, on the same test rows.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import sys
 import time
@@ -42,12 +41,11 @@ import numpy as np
 import torch
 
 from accelcal.core.cache import Cache
-from accelcal.core.drive import Drive
 from accelcal.core.vocab import AXES
 
 from accelcal.calib.api import calibrate
 from accelcal.calib.metrics import rmse
-from accelcal.evaluate.oracle import oracle_estimate
+from accelcal.evaluate.oracle import blind_estimate
 from accelcal.sim.pipeline import generate_drive
 
 GOAL_RAW = 1.0      # lm / raw must stay below
@@ -105,12 +103,9 @@ def blind_floor(train, test, axis: str) -> float | None:
     under it (measured: linear 0.0053 against 0.0056 on racetrack, automotive, x); the argument rests
     on the size of the turn-on change itself (highway automotive unit 5, z: 0.0159 m/s^2 against a
     raw RMSE of 0.0074). None without a unit."""
-    unit_tr, unit_te = train.meta.get("sensor"), test.meta.get("sensor")
-    if not isinstance(unit_tr, dict) or not isinstance(unit_te, dict) or f"f_band_{axis}" not in test:
+    if f"f_band_{axis}" not in test:
         return None
-    blind = copy.deepcopy(unit_te)
-    blind["realized"]["turn_on"] = list(unit_tr["realized"]["turn_on"])
-    est = oracle_estimate(Drive(dict(test.columns), {**test.meta, "sensor": blind}))
+    est = blind_estimate([train])(test)
     if est is None:
         return None
     return float(rmse(np.asarray(test[f"f_band_{axis}"]), est[:, AXES.index(axis)]))

@@ -8,7 +8,7 @@
   reused); goal < 1 s;
 * ``warm_speedup``: cold / warm, measured in the same run;
 * ``fast_road_speedup``: highway-env's own neighbour search and right-of-way check vs the
-  equivalent ones of ``accelcal.sim.highway_adapter`` (``fast_road_identical``: bit-identical
+  equivalent ones of ``accelcal.sim.path.highway_adapter`` (``fast_road_identical``: bit-identical
   results), 10 s of ``highway`` and ``intersection``, same run;
 * ``scenarios``: name -> {reference_s, highway_env_s, <mode>: {total_s, drive_s_per_wall_s,
   highway_env_share}} for each truth mode, at ``--duration`` seconds of drive.
@@ -32,7 +32,11 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from accelcal.core.cache import Cache  # noqa: E402
-from accelcal.sim import highway_adapter, pipeline, scenario, smoothing, traffic  # noqa: E402
+from accelcal.sim import pipeline  # noqa: E402
+from accelcal.sim.path import highway_adapter
+from accelcal.sim.path import scenario
+from accelcal.sim.path import smoothing
+from accelcal.sim.path import traffic
 
 
 def _timed(fn):

@@ -21,7 +21,15 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from accelcal.sim import sensor, sensor_spec, sensor_unit, thermal  # noqa: E402
+from accelcal.sim.sensor import chain as sensor  # noqa: E402
+
+from accelcal.sim.sensor import spec as sensor_spec
+
+from accelcal.sim.sensor import spec_file
+
+from accelcal.sim.sensor import unit as sensor_unit
+
+from accelcal.sim.sensor import thermal
 
 
 def _best(fn, repeat: int) -> float:
@@ -50,9 +58,9 @@ def main(argv=None) -> int:
     f[:, 2] = sensor_spec.G0
     temp = thermal.warmup_profile(t, 15.0, 35.0, 600.0)
 
-    full = sensor_spec.load_spec("paper", {"vibration.enabled": True})
+    full = spec_file.load_spec("paper", {"vibration.enabled": True})
     unit = sensor_unit.draw_unit(full, np.random.default_rng(1))
-    ideal = sensor_unit.draw_unit(sensor_spec.load_spec("ideal"), np.random.default_rng(1))
+    ideal = sensor_unit.draw_unit(spec_file.load_spec("ideal"), np.random.default_rng(1))
     sensor.simulate(unit, f[:20_000], temp[:20_000], fs_in, np.random.default_rng(2))  # warm caches
 
     t_full = _best(lambda: sensor.simulate(unit, f, temp, fs_in, np.random.default_rng(2)), args.repeat)
@@ -61,7 +69,7 @@ def main(argv=None) -> int:
 
     # Error-feedback quantization (the residual-carrying mode): closed form (cumsum/round/diff) vs the per-sample loop.
     m = n // 10
-    qspec = sensor_spec.load_spec("paper", {"output.saturation": False})
+    qspec = spec_file.load_spec("paper", {"output.saturation": False})
     lsb = qspec.quantization.lsb_mg * sensor_spec.G0 * 1e-3
     y = np.random.default_rng(3).normal(size=(3, m)) * 50.0 * lsb
     t_q = _best(lambda: sensor.quantize(y, lsb, "error-feedback"), args.repeat)

@@ -34,7 +34,15 @@ import time
 import mujoco
 from mujoco import rollout
 
-from accelcal.sim import control, manoeuvres, road, truth, vehicle
+from accelcal.sim.vehicle import control
+
+from accelcal.sim.path import manoeuvres
+
+from accelcal.sim.path import road
+
+from accelcal.sim.vehicle import truth
+
+from accelcal.sim.vehicle import car as vehicle
 
 
 def main(argv=None) -> int:

@@ -1,7 +1,7 @@
 """Calibration: features, the feed-forward network, Levenberg-Marquardt and the
 baselines (Gauss-Newton, gradient descent, Adam, linear, fir, none), metrics.
 
-Entry points: :func:`accelcal.calib.api.calibrate` -> :class:`accelcal.calib.api.CalibrationReport`,
+Entry points: :func:`accelcal.calib.api.calibrate` -> :class:`accelcal.calib.report.CalibrationReport`,
 :class:`accelcal.calib.model.CalibrationModel` (save / load / predict). The trainers are listed
 once, in :data:`accelcal.calib.registry.TRAINERS` (each an :class:`accelcal.calib.trainer.Trainer`);
 their algorithms work on :class:`accelcal.calib.lsq.Problem` directly:

@@ -39,10 +39,9 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
-
+from typing import Any, Mapping, Sequence
 import numpy as np
 import torch
 
@@ -51,117 +50,19 @@ from accelcal.core.errors import BadInput
 from accelcal.core.progress import progress
 
 from accelcal.calib import metrics, uncertainty
+from accelcal.calib import online as _online
 from accelcal.calib.features import FeatureSpec, MinMax, resolve
 from accelcal.calib.fir import fir_params
 from accelcal.calib.lsq import Problem
 from accelcal.calib.model import CalibrationModel
 from accelcal.calib.network import MLP, init_output_lsq, init_weights
-from accelcal.calib.plots import plot_report
 from accelcal.calib.protocol import (DEFAULT_FRACTIONS, FRACTIONS_WITH_TEST, Columns, Part, check_columns, concat,
                                      drive_name, make_parts, parse_axes, rates_differ, sample_rate, truth_columns,
                                      unit_of)
 from accelcal.calib.registry import TRAINERS, parse_trainers
+from accelcal.calib.signals import STANDARD_GRAVITY
+from accelcal.calib.report import FLOOR_KEYS, NEGLIGIBLE, OPTIONAL_FLOOR_KEYS, CalibrationReport, Floor
 from accelcal.calib.trainer import FitContext, Trainer
-
-#: ``floor(test_drives, rows, truth_columns) -> {"floor_static": [...], "floor_filtered": [...], ...} | None``:
-#: per truth column, the RMSE of what knowledge no calibrator has (the simulated unit's true
-#: parameters) achieves against that truth on those rows; other keys go to ``info["floor"]``.
-Floor = Callable[[Sequence, Sequence[slice], Sequence[str]], "Mapping[str, Any] | None"]
-FLOOR_KEYS = ("floor_static", "floor_filtered")
-
-
-@dataclass
-class CalibrationReport:
-    """Rows (one per trainer and axis), the trained models, and the test-set signals."""
-
-    rows: list[dict]
-    models: dict[str, CalibrationModel]
-    axes: tuple[str, ...]
-    reference: str
-    feature_spec: dict
-    test: dict = field(default_factory=dict)      # t, truth, raw, reference, predictions{trainer: (n, n_out)}
-    info: dict = field(default_factory=dict)
-
-    def to_dict(self) -> dict:
-        """The ``calibrate --json`` shape: ``{"results": [...], ...}``."""
-        return {"results": self.rows, "reference": self.reference, "axes": "".join(self.axes),
-                "features": self.feature_spec, "info": self.info}
-
-    def row(self, trainer: str, axis: str) -> dict:
-        for r in self.rows:
-            if r["trainer"] == trainer and r["axis"] == axis:
-                return r
-        raise KeyError((trainer, axis))
-
-    def headline(self) -> dict:
-        """Per trainer, the means over its EXCITED axes (rows with ``unexcited`` true left out):
-        ``{trainer: {"rmse_mean", "raw_rmse_mean", "rmse_over_floor_mean" (mean of rmse /
-        floor_filtered over the excited axes that have a floor; None without), "coverage_2sigma_mean"
-        (None without uncertainty), "out_of_envelope_pct", "axes" (the excited axes, a string),
-        "unexcited" (the left-out axes, a string)}}``; the means are None when no axis is excited."""
-        out: dict[str, dict] = {}
-        for name in dict.fromkeys(r["trainer"] for r in self.rows):
-            rows = [r for r in self.rows if r["trainer"] == name]
-            keep = [r for r in rows if not r.get("unexcited")]
-
-            def mean(vals):
-                vals = [float(v) for v in vals if v is not None]
-                return float(np.mean(vals)) if vals else None
-
-            out[name] = {"rmse_mean": mean(r["rmse"] for r in keep),
-                         "raw_rmse_mean": mean(r["raw_rmse"] for r in keep),
-                         "rmse_over_floor_mean": mean(floor_ratio(r) for r in keep),
-                         "coverage_2sigma_mean": mean(r.get("coverage_2sigma") for r in keep),
-                         "out_of_envelope_pct": rows[0].get("out_of_envelope_pct"),
-                         "axes": "".join(r["axis"] for r in keep),
-                         "unexcited": "".join(r["axis"] for r in rows if r.get("unexcited"))}
-        return out
-
-    def table(self) -> str:
-        """Plain-text comparison table: per trainer and axis the RMSE, the raw RMSE, both floors
-        and RMSE / floor_filtered, under a header naming the truth scored against; then the test
-        truth's RMS, the noise it is compared with, % of test rows out of the training envelope,
-        the mean predicted sigma and the +/- 2 sigma coverage; ``UNEXCITED`` ends the line of an
-        axis whose truth moves less than the noise."""
-        head = f"{'trainer':<8} {'axis':<4} {'rmse':>9} {'raw':>9} {'floor_st':>9} {'floor_fi':>9} " \
-               f"{'rmse/ff':>8} {'reduct%':>8} {'max':>8} {'iters':>6} {'sec':>7} {'truth_rms':>9} " \
-               f"{'noise':>8} {'out_env%':>8} {'sigma':>8} {'cov2s':>6}  stop"
-        truth = f"scored against: {self.info.get('scored_against')} ({', '.join(self.info.get('truth_columns', []))})"
-        lines = [f"reference: {self.reference}   features: {self.feature_spec.get('name')}   "
-                 f"train/val/test rows: {self.info.get('n_train')}/{self.info.get('n_val')}/"
-                 f"{self.info.get('n_test')}  (m/s^2)", truth]
-        if self.info.get("truth_note"):
-            lines.append(f"note: {self.info['truth_note']}")
-        if any(r.get("unexcited") for r in self.rows):
-            lines.append("UNEXCITED: the test truth's RMS about its mean is below the noise (truth_rms < noise); "
-                         "such axes are left out of headline means")
-        if self.info.get("train_unexcited"):
-            lines.append(f"OFFSET ONLY on {self.info['train_unexcited']}: the TRAINING target did not move there, "
-                         "so only the offset is calibrated (train on a drive that excites it)")
-        if any(r.get("floor_filtered") is not None for r in self.rows):
-            lines.append("floors: floor_st static (true parameters, sample by sample), floor_fi filtered "
-                         "(+ the best non-causal linear filter); rmse/ff = rmse / floor_fi")
-        lines.append(head)
-
-        def f(v, w, p):
-            return f"{'-':>{w}}" if v is None else f"{v:>{w}.{p}f}"
-
-        def g(v, w):   # floors and ratios span decades (a floor near 0 where the truth is constant)
-            return f"{'-':>{w}}" if v is None else f"{v:>{w}.3g}"
-
-        for r in self.rows:
-            lines.append(f"{r['trainer']:<8} {r['axis']:<4} {f(r['rmse'], 9, 4)} {f(r['raw_rmse'], 9, 4)} "
-                         f"{g(r['floor_static'], 9)} {g(r['floor_filtered'], 9)} {g(floor_ratio(r), 8)} "
-                         f"{f(r['reduction_pct'], 8, 1)} {f(r['max_error'], 8, 3)} "
-                         f"{r['iterations']:>6d} {r['seconds']:>7.2f} {g(r.get('truth_rms'), 9)} "
-                         f"{g(r.get('noise_rms'), 8)} {f(r.get('out_of_envelope_pct'), 8, 2)} "
-                         f"{g(r.get('sigma_mean'), 8)} {f(r.get('coverage_2sigma'), 6, 3)}  "
-                         f"{r.get('stop_reason') or ''}{'  UNEXCITED' if r.get('unexcited') else ''}"
-                         f"{'  OFFSET-ONLY' if r.get('train_unexcited') else ''}")
-        return "\n".join(lines)
-
-    def plot(self, path, *, max_points: int = 4000) -> None:
-        plot_report(self, path, max_points=max_points)
 
 
 @dataclass(frozen=True)
@@ -178,25 +79,13 @@ class _Blocks:
     te: dict[str, np.ndarray]
 
 
-#: Below this (m/s^2, 0.1 ug) a floor measures no error but a truth that does not move on the test
-#: rows (z on a flat road under kinematic truth, y when cruising straight: spread 1e-8 m/s^2), which
-#: the floor's constant term fits; the white noise of the quietest preset alone is ~3e-3 per sample.
-NEGLIGIBLE = 1e-6
-
-
-def floor_ratio(row: Mapping) -> float | None:
-    """The headline ratio ``rmse / floor_filtered`` of a row; None without a floor above
-    :data:`NEGLIGIBLE`."""
-    ff, rmse = row.get("floor_filtered"), row.get("rmse")
-    return None if ff is None or rmse is None or not ff > NEGLIGIBLE else float(rmse) / float(ff)
-
-
 def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", features="paper",
               axes=("x",), test: Sequence | None = None, seed: int = 0, device: str = "cpu",
               hidden: Sequence[int] = (10,), options: dict | None = None, fractions=None,
               p0: torch.Tensor | None = None, skip: bool | None = None,
               floor: Floor | None = None, timing: str = "band", allow_other_unit: bool = False,
-              with_uncertainty: bool = True, turn_on_sigma=None) -> CalibrationReport:
+              with_uncertainty: bool = True, turn_on_sigma=None, online: str = "none",
+              gravity: float = STANDARD_GRAVITY) -> CalibrationReport:
     """Train the requested calibrators on ``train`` drives and evaluate them on test data.
 
     Parameters
@@ -233,10 +122,12 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
         gets the envelope extension instead. Measured (benchmarks/generalize.py's 8 pairs of
         independent drives x 3 axes x weight seeds 0-2, ``paper`` features): LM / fir at most 1.11
         with the residual network, up to 3.1 with the plain one (highway, automotive, x, seed 2).
-    floor : ``floor(test_drives, rows, truth_columns)`` -> ``{"floor_static": [...], "floor_filtered":
-        [...], ...}`` (one value per truth column) or None; called with the test drives, their test
-        rows and the truth the trainers are scored against, it fills the rows' ``floor_static`` and
-        ``floor_filtered`` (None without it, or when it gives None) and ``info["floor"]`` (its other
+    floor : ``floor(test_drives, rows, truth_columns, train=train_drives)`` -> ``{"floor_static": [...],
+        "floor_filtered": [...], "floor_blind": [...] | None, ...}`` (one value per truth column) or
+        None; called with the test drives, their test rows, the truth the trainers are scored
+        against and the training drives, it fills the rows' ``floor_static``, ``floor_filtered`` and
+        ``floor_blind`` (None without it, or when it gives None; ``raw_beats_floor_blind`` where the
+        raw output is closer to the truth than the blind floor) and ``info["floor"]`` (its other
         keys). The calibrator has no such knowledge; the evaluation layer does
         (:data:`accelcal.evaluate.oracle.oracle_floor`).
     allow_other_unit : accept ``test`` drives recorded with another sensor unit than the training
@@ -255,6 +146,13 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
         it that spread is estimated from the training drives alone (leave-one-drive-out offsets:
         noisy with few drives, nothing with one).
 
+    online : the online protocol (:mod:`accelcal.calib.online`): ``none`` (the static map alone),
+        ``standstill`` or ``kalman``: a causal estimate of the test drive's new power-up offset from
+        what the car has (raw output, gyro, encoder counts), subtracted from every model's output
+        row by row; the rows' band then carries the estimator's sigma. Needs ``turn_on_sigma`` (the
+        estimator's prior) and a model with uncertainty; rows ``online``, ``info["online"]``.
+    gravity : local g in m/s^2 (the online estimators' |f| = g); the standard 9.80665 by default.
+
     An axis whose training target moves less than the noise (the ``unexcited`` test of the rows,
     on the training rows: a straight cruise's y) identifies nothing but its offset: every model
     outputs that raw axis less the mean offset of the training rows there (rows
@@ -270,6 +168,10 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
     """
     t_start = time.perf_counter()
     chosen = [TRAINERS[name] for name in parse_trainers(trainers)]
+    online = _online.check_method(online)
+    if online != "none" and (turn_on_sigma is None or not with_uncertainty):
+        raise BadInput(f"the {online} estimator needs the part's turn-on repeatability as its prior "
+                       "(turn_on_sigma, --turn-on-sigma) and the models' uncertainty", field="--online")
     axes = parse_axes(axes)
     columns = truth_columns(reference, axes, timing)   # names and timing checked before any drive is read
     if not train:
@@ -297,6 +199,11 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
     _check_sizes(net, chosen, blocks, train)
     ctx, extension = _context(net, blocks, train, spec, reference, axes, seed, device, p0)
     offsets = _offset_only_axes(blocks, axes)
+    turn_on = None if turn_on_sigma is None else _online.per_axis(turn_on_sigma, axes)
+    # the datasheet's turn-on repeatability: the fit averaged the K training power-ups' offsets, so a
+    # new power-up is off by a draw of sigma_to^2 (1 + 1/K)
+    k_drives = len([p for p in blocks.train_parts if len(p.t)])
+    new_offset = None if turn_on is None else turn_on * np.sqrt(1.0 + 1.0 / max(k_drives, 1))
 
     rows: list[dict] = []
     models: dict[str, CalibrationModel] = {}
@@ -312,17 +219,26 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
         if model.kind != "none":
             model.offset_only = offsets
         if with_uncertainty and model.kind != "none":
-            _fit_uncertainty(model, ctx, blocks, train, turn_on_sigma)
+            uncertainty.fit_model(model, ctx, blocks.train_parts, blocks.val_parts, train,
+                                  between_prior=None if new_offset is None else new_offset ** 2)
         pred, std, env = _test_outputs(model, blocks)
+        if online != "none" and model.kind != "none":
+            res = _online.correct_model(online, model, pred, std, axes, blocks.test_parts, blocks.test_drives,
+                                        new_offset, gravity)
+            pred, std = res.pred, res.std
         predictions[t.name] = pred
         model.info["truth"] = {"timing": columns.timing, "target": list(columns.target),
                                "scored_against": columns.scored_against}
         rows += _rows(t.name, model, pred, blocks.te, axes, seconds, columns.scored_against, std, env)
+        for r in rows[-len(axes):]:
+            r["online"] = online if model.kind != "none" else "none"
 
-    found = _floors(floor, blocks, columns) if floor is not None else None
+    found = _floors(floor, blocks, columns, train) if floor is not None else None
     for r in rows:
-        for k in FLOOR_KEYS:
-            r[k] = None if found is None else found[k][axes.index(r["axis"])]
+        for k in (*FLOOR_KEYS, *OPTIONAL_FLOOR_KEYS):
+            r[k] = None if found is None or found.get(k) is None else found[k][axes.index(r["axis"])]
+        r["raw_beats_floor_blind"] = (None if r["floor_blind"] is None or r["raw_rmse"] is None
+                                      else bool(r["raw_rmse"] < r["floor_blind"]))
     _excitation(rows, blocks, axes)
     for r in rows:
         r["train_unexcited"] = bool(offsets and r["axis"] in offsets)
@@ -336,7 +252,8 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
             "units": [list(u) for u in units], "allow_other_unit": bool(allow_other_unit),
             "envelope_extension": extension is not None and not net.skip,
             "train_unexcited": "".join(sorted(offsets or {})),
-            "turn_on_sigma": None if turn_on_sigma is None else _per_axis(turn_on_sigma, axes).tolist(),
+            "turn_on_sigma": None if turn_on is None else turn_on.tolist(),
+            "online": online,
             "out_of_envelope_pct": {r["trainer"]: r["out_of_envelope_pct"] for r in rows},
             "floor": None if found is None else {k: v for k, v in found.items() if k not in FLOOR_KEYS},
             "wall_s": time.perf_counter() - t_start}
@@ -477,17 +394,6 @@ def _test_outputs(model: CalibrationModel, blocks: _Blocks):
     return model.predict_inputs(X), model.std_inputs(X), model.envelope_inputs(X)
 
 
-def _per_axis(value, axes) -> np.ndarray:
-    """One non-negative finite number per calibrated axis from a number or a sequence."""
-    v = np.atleast_1d(np.asarray(value, dtype=np.float64))
-    if v.shape == (1,):
-        v = np.repeat(v, len(axes))
-    if v.shape != (len(axes),) or not np.isfinite(v).all() or (v < 0).any():
-        raise BadInput(f"turn-on sigma {value!r} must be one number >= 0 or one per axis of {''.join(axes)!r}",
-                       field="turn_on_sigma")
-    return v
-
-
 def _offset_only_axes(blocks: _Blocks, axes) -> dict | None:
     """{axis: mean(raw - target)} for each axis whose training target's spread about its mean is below
     the raw output's white-noise level (first differences, as :func:`_excitation` on the test rows)."""
@@ -501,41 +407,6 @@ def _offset_only_axes(blocks: _Blocks, axes) -> dict | None:
     out = {a: float((tr["raw"][:, k] - tr["T"][:, k]).mean()) for k, a in enumerate(axes)
            if spread[k] < max(white[k], NEGLIGIBLE)}
     return out or None
-
-
-def _fit_uncertainty(model: CalibrationModel, ctx: FitContext, blocks: _Blocks, train, turn_on_sigma=None) -> None:
-    """``unc_sigma`` / ``unc_cov`` of ``model`` (:mod:`accelcal.calib.uncertainty`): residual scatter on
-    the validation blocks (per training drive; the training rows where there is no validation
-    block, which makes it optimistic: ``info["uncertainty"]["from"]`` says so), parameter
-    covariance from the training rows."""
-    parts = [p for p in blocks.val_parts if len(p.t)]
-    source = "validation"
-    if not parts:
-        parts, source = [p for p in blocks.train_parts if len(p.t)], "training"
-    resid = [p.T - model.predict_inputs(model.inputs(train[p.drive])[p.rows]) for p in parts]
-    held = None
-    if source == "validation":
-        def regressors(p):
-            if model.kind == "linear":
-                return model.inputs(train[p.drive])[p.rows]
-            return model.x_norm.forward(p.X)
-        held = uncertainty.held_out_offsets([(regressors(p), p.T) for p in blocks.train_parts],
-                                            [(regressors(p), p.T) for p in blocks.val_parts])
-    prior = None
-    if turn_on_sigma is not None:
-        k = len([p for p in blocks.train_parts if len(p.t)])
-        prior = _per_axis(turn_on_sigma, model.axes) ** 2 * (1.0 + 1.0 / max(k, 1))
-    sigma, info = uncertainty.residual_sigma(resid, held, between_prior=prior)
-    if model.kind == "linear":
-        model.unc_sigma = sigma
-        model.unc_cov, rank = uncertainty.linear_cov(ctx.raw3(), sigma)
-    else:
-        scale = 0.5 * (model.y_norm.hi - model.y_norm.lo)
-        model.unc_sigma = sigma / scale
-        net = uncertainty.free_net(model.sizes, model.skip, model.clamp)
-        Z = ctx.train.X.detach().cpu().numpy()
-        model.unc_cov, rank = uncertainty.network_cov(net, model.params, Z, model.unc_sigma)
-    model.info["uncertainty"] = {"from": source, "rank": rank, "sigma": sigma.tolist(), **info}
 
 
 def _excitation(rows: list[dict], blocks: _Blocks, axes) -> None:
@@ -572,16 +443,19 @@ def _raw3(drives, train_parts: Sequence[Part]) -> np.ndarray:
     return np.concatenate(out, axis=0)
 
 
-def _floors(floor: Floor, blocks: _Blocks, columns: Columns) -> dict | None:
+def _floors(floor: Floor, blocks: _Blocks, columns: Columns, train) -> dict | None:
     """The hook's floors over the test rows (one float per calibrated axis), or None if it has none."""
     keep = [(d, p.rows) for d, p in zip(blocks.test_drives, blocks.test_parts) if len(p.t)]
     if not keep:
         return None
-    found = floor([d for d, _ in keep], [r for _, r in keep], list(columns.truth))
+    found = floor([d for d, _ in keep], [r for _, r in keep], list(columns.truth), train=train)
     if found is None or any(found.get(k) is None for k in FLOOR_KEYS):
         return None
     out = dict(found)
-    for k in FLOOR_KEYS:
+    for k in (*FLOOR_KEYS, *OPTIONAL_FLOOR_KEYS):
+        if k not in FLOOR_KEYS and found.get(k) is None:
+            out[k] = None
+            continue
         vals = [float(v) for v in found[k]]
         if len(vals) != len(columns.truth):
             raise ValueError(f"floor hook gave {len(vals)} {k} values for {len(columns.truth)} truth columns")

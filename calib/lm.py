@@ -35,49 +35,21 @@ Stopping (trainlm): ``goal`` on the training MSE, ``epochs``, ``min_grad`` on
 ||grad MSE|| = 2 ||g|| / m, ``mu_max``, ``max_fail`` consecutive validation
 failures (best-validation weights are restored), plus an optional ``ftol`` on the
 relative decrease of the SSE of an accepted step (off by default, as in trainlm).
+
+The options and their defaults are :class:`accelcal.calib.lm_options.LMOptions` (imported here:
+``from accelcal.calib.lm import LMOptions`` works), a module without torch for the CLI's help.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
 
 import torch
 
+from accelcal.calib.lm_options import LMOptions
 from accelcal.calib.lsq import Clock, EarlyStopping, Problem, TrainResult, epoch_stop, record_row, solve_spd, stop_test
 from accelcal.calib.model import CalibrationModel
 from accelcal.calib.network import MLP
 from accelcal.calib.trainer import FitContext, Trainer
-
-
-@dataclass(frozen=True)
-class LMOptions:
-    mu: float = 1e-3
-    mu_dec: float = 0.1
-    mu_inc: float = 10.0
-    mu_max: float = 1e10
-    epochs: int = 1000
-    min_grad: float = 1e-7
-    max_fail: int = 6
-    goal: float = 0.0
-    damping: str = "identity"      # "identity" (trainlm) | "marquardt"
-    update: str = "trainlm"        # "trainlm" | "nielsen"
-    ftol: float = 0.0
-    regularization: str = "none"   # "none" | "bayes" (trainbr)
-
-    def __post_init__(self):
-        if self.regularization not in ("none", "bayes"):
-            raise ValueError(f"regularization must be 'none' or 'bayes', got {self.regularization!r}")
-        if self.damping not in ("identity", "marquardt"):
-            raise ValueError(f"damping must be 'identity' or 'marquardt', got {self.damping!r}")
-        if self.update not in ("trainlm", "nielsen"):
-            raise ValueError(f"update must be 'trainlm' or 'nielsen', got {self.update!r}")
-        if not (self.mu > 0 and self.mu_inc > 1 and 0 < self.mu_dec < 1 and self.mu_max > 0):
-            raise ValueError("mu > 0, mu_inc > 1, 0 < mu_dec < 1 and mu_max > 0 are required")
-        if self.epochs < 0 or self.max_fail < 0:
-            raise ValueError("epochs and max_fail must be >= 0")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 def _bayes_update(A: torch.Tensor, sse: float, ew: float, alpha: float, beta: float, m: int):

@@ -9,9 +9,7 @@ in :mod:`accelcal.calib.registry`; nothing else names trainers.
 """
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
-from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -23,9 +21,6 @@ from accelcal.calib.features import MinMax, resolve
 from accelcal.calib.lsq import Problem, TrainResult
 from accelcal.calib.model import CalibrationModel
 from accelcal.calib.network import MLP
-
-_NAME = re.compile(r"[a-z][a-z0-9_-]*")
-
 
 @dataclass(frozen=True)
 class FitContext:
@@ -88,16 +83,3 @@ class Trainer:
             return self.options(**dict(given or {}))
         except (TypeError, ValueError) as exc:
             raise BadInput(f"options for trainer {self.name!r}: {exc}", field="options") from None
-
-
-def register(*trainers: Trainer) -> Mapping[str, Trainer]:
-    """Name -> trainer, read-only, in the order given (the order of ``--trainer all`` and tables)."""
-    out: dict[str, Trainer] = {}
-    for t in trainers:
-        if not _NAME.fullmatch(t.name) or t.name == "all":
-            raise ValueError(f"trainer name {t.name!r} must be lowercase letters, digits, '_' or '-' "
-                             "(and not 'all')")
-        if t.name in out:
-            raise ValueError(f"trainer {t.name!r} is registered twice")
-        out[t.name] = t
-    return MappingProxyType(out)

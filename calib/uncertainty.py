@@ -179,3 +179,42 @@ def coverage(truth: np.ndarray, pred: np.ndarray, std: np.ndarray, k: float = 2.
     out = inside.mean(axis=0) if len(inside) else np.full(inside.shape[1], np.nan)
     out[np.isnan(std).any(axis=0)] = np.nan    # a column without a band (NaN std) has no coverage
     return out
+
+
+def fit_model(model, ctx, train_parts, val_parts, train, between_prior=None) -> None:
+    """``unc_sigma`` / ``unc_cov`` of a fitted ``model`` (:class:`accelcal.calib.model.CalibrationModel`)
+    for :func:`accelcal.calib.api.calibrate`: the residual scatter on the validation blocks (per
+    training drive; the training rows where there is no validation block, which makes it
+    optimistic: ``info["uncertainty"]["from"]`` says so), parameter covariance from the training
+    rows (``ctx``: the call's :class:`accelcal.calib.trainer.FitContext`). ``between_prior``: the
+    variance of a new power-up's offset (:func:`residual_sigma`)."""
+    parts = [p for p in val_parts if len(p.t)]
+    source = "validation"
+    if not parts:
+        parts, source = [p for p in train_parts if len(p.t)], "training"
+    resid = [p.T - model.predict_inputs(model.inputs(train[p.drive])[p.rows]) for p in parts]
+    held = None
+    if source == "validation":
+        def regressors(p):
+            if model.kind == "linear":
+                return model.inputs(train[p.drive])[p.rows]
+            return model.x_norm.forward(p.X)
+        held = held_out_offsets([(regressors(p), p.T) for p in train_parts],
+                                [(regressors(p), p.T) for p in val_parts])
+    sigma, info = residual_sigma(resid, held, between_prior=between_prior)
+    # the parameter covariance sigma^2 (J^T W J)^+ takes the scatter of the fitted rows about their
+    # drive's offset (Seber & Wild eq. 5.3: the noise of the data the fit saw); a new power-up's
+    # offset adds to the prediction's variance, not to the fit's noise: folded into the parameter
+    # part it was multiplied by an ill-conditioned J^T J (measured: highway consumer 3 -> 4, x,
+    # band 0.13 m/s^2 mean sigma and coverage 1.00 for an error of 0.018)
+    within = np.asarray(info["within_std"], dtype=np.float64)
+    if model.kind == "linear":
+        model.unc_sigma = sigma
+        model.unc_cov, rank = linear_cov(ctx.raw3(), within)
+    else:
+        scale = 0.5 * (model.y_norm.hi - model.y_norm.lo)
+        model.unc_sigma = sigma / scale
+        net = free_net(model.sizes, model.skip, model.clamp)
+        Z = ctx.train.X.detach().cpu().numpy()
+        model.unc_cov, rank = network_cov(net, model.params, Z, within / scale)
+    model.info["uncertainty"] = {"from": source, "rank": rank, "sigma": sigma.tolist(), **info}

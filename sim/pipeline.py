@@ -4,11 +4,11 @@
 random streams, all on the seed tree of :mod:`accelcal.sim.seeds` (``scenario`` below is the
 name the drive records, ``meta["scenario"]``; ``meta["seeds"]`` records every integer):
 
-* reference path: ``accelcal.sim.scenario.reference_path(name, seed=seed, ...)`` for scenario
-  files, else ``accelcal.sim.manoeuvres.build`` for the canonical manoeuvres (``static``,
+* reference path: ``accelcal.sim.path.scenario.reference_path(name, seed=seed, ...)`` for scenario
+  files, else ``accelcal.sim.path.manoeuvres.build`` for the canonical manoeuvres (``static``,
   ``skidpad``, ``brake``, ``accel-brake``, ``slalom``, ``lane-change``), or a
   ReferencePath given directly;
-* truth: :func:`accelcal.sim.truth.compute_truth` (deterministic); with a ``Cache`` the truth
+* truth: :func:`accelcal.sim.vehicle.truth.compute_truth` (deterministic); with a ``Cache`` the truth
   arrays are stored under kind ``truth`` keyed by the reference-path hash, the truth
   mode, the physics rate, the vehicle (model file hash, lever arm) and the software
   version, so a sweep pays for MuJoCo once per (scenario, seed);
@@ -18,21 +18,21 @@ name the drive records, ``meta["scenario"]``; ``meta["seeds"]`` records every in
   seeds are different power cycles of the unit; pass the same ``power_up`` for the same one);
 * sensor noise: ``simulate(..., seeds.noise_rng(unit_seed, scenario, seed, power_up))``, so two
   drives share noise only when unit, scenario, seed and power cycle are all equal;
-* temperature: :func:`accelcal.sim.thermal.warmup_profile` with the drive's own draw of
+* temperature: :func:`accelcal.sim.sensor.thermal.warmup_profile` with the drive's own draw of
   :class:`TemperatureProfile` (``seeds.temperature_rng(unit_seed, scenario, seed, power_up)``)
   around :data:`DEFAULT_TEMPERATURE`, or exactly the profile given when it has no spread: the die
   temperature ``temp_true`` that drives the tempcos; ``temp`` is the part's reading of it
-  (:func:`accelcal.sim.thermal.read_temperature`, ``seeds.temp_sensor_noise_rng(...)``);
+  (:func:`accelcal.sim.sensor.thermal.read_temperature`, ``seeds.temp_sensor_noise_rng(...)``);
 * gyro (a part with one): ``sensor.simulate_gyro(..., seeds.gyro_noise_rng(unit_seed, scenario,
   seed, power_up))`` on the truth angular rate, ``w_raw_*`` at the same output instants; its own
   streams, so the accelerometer's columns are the same bytes with the gyro on or off;
-* encoder: :mod:`accelcal.sim.encoder` on the truth wheel angle at the output instants.
+* encoder: :mod:`accelcal.sim.sensor.encoder` on the truth wheel angle at the output instants.
 
 Rows are at the sensor ODR, at the instants ``t_k`` that close each output block
-(:mod:`accelcal.sim.sensor`, timing convention): ``f_true_*`` and ``a_kin_*`` are the
+(:mod:`accelcal.sim.sensor.chain`, timing convention): ``f_true_*`` and ``a_kin_*`` are the
 instantaneous physics-rate truth at ``SensorOutput.idx``; ``f_band_*`` and ``a_band_*`` are the
 same truths through the sensor's linear chain alone (``SensorOutput.f_band`` and
-:func:`accelcal.sim.sensor.band_limit`), what a perfect unit of the part would output.
+:func:`accelcal.sim.sensor.chain.band_limit`), what a perfect unit of the part would output.
 """
 from __future__ import annotations
 
@@ -49,24 +49,24 @@ from accelcal.core.drive import SCHEMA_VERSION, Drive, json_default
 from accelcal.core.errors import BadInput
 from accelcal.core.version import __version__
 from accelcal.core.vocab import TRUTH_MODES
-from accelcal.sim import encoder as _encoder
-from accelcal.sim import manoeuvres as _manoeuvres
-from accelcal.sim import scenario as _scenario
+from accelcal.sim.sensor import encoder as _encoder
+from accelcal.sim.path import manoeuvres as _manoeuvres
+from accelcal.sim.path import scenario as _scenario
 from accelcal.sim import seeds as _seeds
-from accelcal.sim import sensor as _sensor
-from accelcal.sim import sensor_spec as _sensor_spec
-from accelcal.sim import sensor_unit as _sensor_unit
-from accelcal.sim import thermal as _thermal
-from accelcal.sim import truth as _truth
-from accelcal.sim import vehicle as _vehicle
-from accelcal.sim.reference import ReferencePath
+from accelcal.sim.sensor import chain as _sensor
+from accelcal.sim.sensor import spec_file
+from accelcal.sim.sensor import unit as _sensor_unit
+from accelcal.sim.sensor import thermal as _thermal
+from accelcal.sim.vehicle import truth as _truth
+from accelcal.sim.vehicle import car as _vehicle
+from accelcal.sim.path.reference import ReferencePath
 
 TRUTH_FORMAT = 2
 
 
 @dataclass(frozen=True)
 class TemperatureProfile:
-    """The sensor's warm-up in a drive (:func:`accelcal.sim.thermal.warmup_profile`) and how much
+    """The sensor's warm-up in a drive (:func:`accelcal.sim.sensor.thermal.warmup_profile`) and how much
     one drive departs from it.
 
     Nominal: powered on in a ``start_c`` = 20 degC cabin, warming to ``end_c`` = 45 degC with a
@@ -122,7 +122,7 @@ DEFAULT_TEMPERATURE = TemperatureProfile()
 
 def resolve_reference(scenario: str | ReferencePath, *, seed: int = 0, duration: float | None = None,
                       cache=None) -> ReferencePath:
-    """A scenario name/path (accelcal.sim.scenario) or a canonical manoeuvre name -> validated ReferencePath."""
+    """A scenario name/path (accelcal.sim.path.scenario) or a canonical manoeuvre name -> validated ReferencePath."""
     if isinstance(scenario, ReferencePath):
         return scenario.validate(str(scenario.meta.get("scenario", "reference path")))
     if not isinstance(scenario, str) or not scenario:
@@ -154,6 +154,12 @@ def _file_hash(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+#: The modules that turn a reference path into a truth: an edit of one invalidates cached truths.
+TRUTH_MODULES = ("accelcal.sim.vehicle.truth", "accelcal.sim.vehicle.car", "accelcal.sim.vehicle.control",
+                 "accelcal.sim.vehicle.tyre", "accelcal.sim.path.spline", "accelcal.sim.path.reference",
+                 "accelcal.sim.path.road")
+
+
 def truth_for(ref: ReferencePath, mode: str, *, physics_hz: float = 1000.0, vehicle=None, cache=None):
     """compute_truth, through the cache when one is given."""
     veh = vehicle if isinstance(vehicle, _vehicle.Vehicle) else _vehicle.load(vehicle)
@@ -162,8 +168,7 @@ def truth_for(ref: ReferencePath, mode: str, *, physics_hz: float = 1000.0, vehi
     key = {"what": "truth", "format": TRUTH_FORMAT, "reference": reference_hash(ref), "mode": mode,
            "physics_hz": float(physics_hz), "model": veh.name, "model_sha256": _file_hash(veh.path),
            "lever_arm": list(veh.config.lever_arm), "software_version": __version__,
-           "code": code_fingerprint(Path(__file__).parent, "truth.py", "spline.py", "vehicle.py", "control.py", "reference.py",
-                                    "road.py", "tyre.py")}
+           "code": code_fingerprint(*TRUTH_MODULES)}
 
     def build():
         tr = _truth.compute_truth(ref, mode, physics_hz=physics_hz, vehicle=veh)
@@ -200,7 +205,7 @@ def generate_drive(scenario: str | ReferencePath, *, sensor: str = "automotive",
     veh = _vehicle.load(vehicle)
     enc = encoder or _encoder.EncoderSpec(ppr=ppr, radius=veh.params.wheel_radius)
     enc.validate()
-    spec = _sensor_spec.load_spec(sensor, sensor_overrides)
+    spec = spec_file.load_spec(sensor, sensor_overrides)
     ref = resolve_reference(scenario, seed=seed, duration=duration, cache=cache)
     tr = truth_for(ref, truth, physics_hz=physics_hz, vehicle=veh, cache=cache)
 

@@ -10,7 +10,7 @@ valid trajectory), with the orientation given one of three ways:
 * ``heading`` in rad (yaw alone).
 
 Other file column names map onto these with ``mapping`` (``"t=time,heading=psi"``, like ``accelcal
-import --map``). The truth stage drives a level car (:mod:`accelcal.sim.truth`): only the planar
+import --map``). The truth stage drives a level car (:mod:`accelcal.sim.vehicle.truth`): only the planar
 motion is used, z, roll and pitch are not (their largest magnitudes are recorded in the drive's
 ``meta["trajectory"]``). The sensor position is moved back to the vehicle reference point by the
 vehicle's lever arm (the ``imu`` site's pose in the chassis frame) and the path goes through the
@@ -19,7 +19,7 @@ truth, sensor model, encoder.
 
 Timing: the drive's rows are at the ODR from the trajectory's first instant on
 (``t0, t0 + 1/odr, ...``). The sensor closes its first output block ``(M - 1) / physics_hz`` after
-the physics start (:mod:`accelcal.sim.sensor`, ``M = physics_hz / odr``), so the path is extended
+the physics start (:mod:`accelcal.sim.sensor.chain`, ``M = physics_hz / odr``), so the path is extended
 back by that lead with its own spline (one extrapolated sample: for a not-a-knot interpolating
 spline, adding a point on its first piece leaves the spline unchanged), and the drive's time is
 shifted to the trajectory's clock. A drive's pose columns exported and simulated again therefore
@@ -37,10 +37,10 @@ import numpy as np
 from accelcal.core.drive import mapped_columns, read_table
 from accelcal.core.errors import BadInput, did_you_mean
 from accelcal.sim import pipeline as _pipeline
-from accelcal.sim import sensor_spec as _sensor_spec
-from accelcal.sim import spline as _spline
-from accelcal.sim import vehicle as _vehicle
-from accelcal.sim.reference import ReferencePath
+from accelcal.sim.sensor import spec_file
+from accelcal.sim.path import spline as _spline
+from accelcal.sim.vehicle import car as _vehicle
+from accelcal.sim.path.reference import ReferencePath
 
 #: Columns a trajectory file may hold (after ``mapping``): name -> (unit, meaning).
 COLUMNS = {
@@ -54,7 +54,7 @@ COLUMNS = {
 }
 ORIENTATIONS = (("quaternion", ("qw", "qx", "qy", "qz")), ("rpy", ("roll", "pitch", "yaw")), ("heading", ("heading",)))
 #: Fewest samples and shortest duration accepted: the C2 spline needs 4 samples, the encoder's
-#: differentiator a 0.5 s window (accelcal.sim.encoder.EncoderSpec.window_s) and more.
+#: differentiator a 0.5 s window (accelcal.sim.sensor.encoder.EncoderSpec.window_s) and more.
 MIN_SAMPLES = 4
 MIN_DURATION_S = 1.0
 #: Fastest plausible road vehicle motion between two samples (faster = a jump in the file):
@@ -213,7 +213,7 @@ def generate_drive(path: str | os.PathLike, mapping: str | dict | None = None, *
     rows on the trajectory's clock (module docstring). ``kwargs`` go to the pipeline (truth, seed, ...)."""
     traj = read_trajectory(path, mapping)
     veh = _vehicle.load(vehicle)
-    spec = _sensor_spec.load_spec(sensor, sensor_overrides)
+    spec = spec_file.load_spec(sensor, sensor_overrides)
     m = physics_hz / spec.output.odr_hz
     if abs(m - round(m)) > 1e-9 or round(m) < 1:
         raise BadInput(f"physics rate {physics_hz:g} Hz is not a multiple of the ODR {spec.output.odr_hz:g} Hz",

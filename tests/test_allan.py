@@ -15,10 +15,14 @@ from scipy import signal
 
 from accelcal.cli import main
 from accelcal.core.drive import SIM_REQUIRED, Drive
-from accelcal.sim import allan, noise, seeds, sensor
+from accelcal.sim import seeds
+from accelcal.sim.sensor import allan
+from accelcal.sim.sensor import noise
+from accelcal.sim.sensor import chain as sensor
 from accelcal.sim.pipeline import generate_drive
-from accelcal.sim.sensor_spec import G0, load_spec
-from accelcal.sim.sensor_unit import unit_for
+from accelcal.sim.sensor.spec import G0
+from accelcal.sim.sensor.spec_file import load_spec
+from accelcal.sim.sensor.unit import unit_for
 
 
 def _oracle_fit(y: np.ndarray, fs: float) -> allan.NBKFit:
@@ -374,7 +378,7 @@ def test_rounded_noise_autocovariance_matches_a_monte_carlo_of_the_quantizer():
     # model (white LSB^2/12 beside the input) is 20 % off at lag 0 depending on the offset
     from scipy import signal as sps
 
-    from accelcal.sim.noise import autocov_rounded
+    from accelcal.sim.sensor.noise import autocov_rounded
 
     rng = np.random.default_rng(1)
     b, a = sps.butter(2, 0.25)
@@ -393,7 +397,7 @@ def test_rounded_noise_autocovariance_matches_a_monte_carlo_of_the_quantizer():
 def test_paper_preset_short_tau_theory_follows_where_the_output_sits_in_the_code_grid():
     # the paper preset's 12-bit ADC sees 0.37 LSB of noise: the additive rounding model was 3.8 %
     # low on x (seed 0) at taus with >= 3 600 clusters, where the estimate scatters < 1 %
-    from accelcal.sim import allan
+    from accelcal.sim.sensor import allan
 
     rec = allan.static_seeds(0, None, None)
     unit, out, _, _ = allan.static_series("paper", 0.3, 0, rec["unit_seed"], power_up=rec["power_up"])
@@ -406,7 +410,7 @@ def test_paper_preset_short_tau_theory_follows_where_the_output_sits_in_the_code
 def test_exact_rounding_is_only_used_where_the_noise_spans_few_codes():
     # the tactical preset's noise spans ~25 000 codes of its word: the exact series would sum over all
     # of them (it hung `accelcal allan --sensor tactical`); there the additive model is exact anyway
-    from accelcal.sim import allan
+    from accelcal.sim.sensor import allan
 
     rec = allan.static_seeds(0, None, None)
     for sensor, few in (("tactical", False), ("paper", True)):

@@ -14,7 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from accelcal.cli import main
-from accelcal.sim import allan
+from accelcal.sim.sensor import allan
 
 G = 9.80665
 D_ONE_SIDED = 120e-6 * G  # white noise, one-sided density (datasheet convention), m/s^2/sqrt(Hz)

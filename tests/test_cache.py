@@ -8,7 +8,7 @@ import pytest
 
 import accelcal.core.cache as cache_mod
 from accelcal.core.cache import Cache
-from accelcal.sim.scenario import reference_path
+from accelcal.sim.path.scenario import reference_path
 
 
 def _builder(counter, value=1.0):

@@ -4,7 +4,8 @@ import pytest
 import torch
 
 from accelcal.core.errors import BadInput
-from accelcal.calib.api import calibrate, floor_ratio
+from accelcal.calib.api import calibrate
+from accelcal.calib.report import floor_ratio
 from accelcal.calib.features import FeatureSpec, MinMax, delay, resolve
 from accelcal.calib.linear import apply_linear, fit_linear
 from accelcal.calib.lm import prior_weights
@@ -16,7 +17,7 @@ from accelcal.calib.registry import parse_trainers
 from accelcal.calib.synthetic import C_TRUE, synthetic_drive, synthetic_oracle
 from accelcal.evaluate.oracle import OracleFloor, oracle_floor
 from accelcal.sim.pipeline import generate_drive
-from accelcal.sim.sensor_unit import SensorUnit
+from accelcal.sim.sensor.unit import SensorUnit
 
 
 @pytest.fixture(scope="module")

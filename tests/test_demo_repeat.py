@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from accelcal.calib.api import CalibrationReport, calibrate
+from accelcal.calib.api import calibrate
+from accelcal.calib.report import CalibrationReport
 from accelcal.calib.synthetic import synthetic_drive
 from accelcal.core.errors import BadInput
 from accelcal.evaluate.repeat import aggregate, repeat_calibrate, seeds_for

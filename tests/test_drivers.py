@@ -1,4 +1,4 @@
-"""Ego driver styles of the highway-env scenarios (accelcal.sim.ego.STYLES; issue 17 'Drivers').
+"""Ego driver styles of the highway-env scenarios (accelcal.sim.path.ego.STYLES; issue 17 'Drivers').
 
 Measured on the kinematic truth (``a_kin`` at the sensor, sensor frame, 1 kHz) of 60 s
 ``highway`` drives: ``aggressive`` reaches |a_x| and |a_y| >= 3 m/s^2, ``calm`` stays under
@@ -6,7 +6,6 @@ Measured on the kinematic truth (``a_kin`` at the sensor, sensor frame, 1 kHz) o
 """
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -15,15 +14,23 @@ import pytest
 from accelcal.cli import main
 from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput
-from accelcal.sim.ego import EGO_TAU_HEADING, EGO_TAU_LATERAL, EGO_TAU_SPEED, STYLES
-from accelcal.sim.scenario import load_scenario, reference_path
-from accelcal.sim.scenario_spec import with_style
-from accelcal.sim.truth import compute_truth
+from accelcal.sim.path.ego import EGO_TAU_HEADING, EGO_TAU_LATERAL, EGO_TAU_SPEED, STYLES
+from accelcal.sim.path.scenario import load_scenario, reference_path
+from accelcal.sim.path.scenario_spec import with_style
+from accelcal.sim.vehicle.truth import compute_truth
 
-#: sha256 of the x, y, heading, speed bytes of the seed 0, 20 s paths on main 101773b (before the
-#: driver styles existed), an ``idm`` and a ``script`` ego: the default style keeps today's drives.
-TODAY_SEED0_20S = {"highway": "4fa6985dfde89e94d11007994659e1b02c8c279c290ab1ece185c64809b81eea",
-                   "highway-fast": "16fb2a336bf5f3b4b8a57d8f39423cd1aee86e54bfce489994423c70dcab265d"}
+#: The seed 0, 20 s paths of main 101773b (before the driver styles existed), an ``idm`` and a
+#: ``script`` ego: x (m) and speed (m/s) at six evenly spaced samples. A sha256 of the bytes was
+#: stored here before, but the bytes are not portable across CPUs (scipy's and highway-env's
+#: float kernels differ by machine: 101773b itself gives another digest on an AMD EPYC than on the
+#: machine that recorded it); measured from 101773b's own code on the AMD EPYC, and the code of
+#: this tree gives the same bytes as 101773b there (sha256 78c03355... for highway).
+TODAY_SEED0_20S = {
+    "highway": ([177.746309, 249.45549, 307.953206, 379.588125, 458.872125, 540.73239],
+                [23.325909, 15.050416, 16.082152, 19.215863, 20.237517, 20.652598]),
+    "highway-fast": ([150.815727, 241.361836, 307.615868, 385.040663, 492.652303, 613.64719],
+                     [25.062217, 20.087745, 15.483465, 23.360629, 29.55619, 32.773096]),
+}
 
 
 def _peaks(style: str, seed: int, duration: float = 60.0) -> tuple[float, float, dict]:
@@ -58,14 +65,14 @@ def test_normal_is_todays_ego():
     n = STYLES["normal"]
     assert (n.tau_lateral, n.tau_heading, n.tau_speed) == (EGO_TAU_LATERAL, EGO_TAU_HEADING, EGO_TAU_SPEED)
     assert not (n.idm or n.brakes or n.swerves or n.match_front_speed)
-    for name, digest in TODAY_SEED0_20S.items():
+    for name, (xs, speeds) in TODAY_SEED0_20S.items():
         spec = load_scenario(name)
         assert spec.ego.style == "normal" and with_style(spec, "normal") is spec
         ref = reference_path(spec, seed=0, duration=20.0)
-        h = hashlib.sha256()
-        for k in ("x", "y", "heading", "speed"):
-            h.update(np.ascontiguousarray(getattr(ref, k), dtype=np.float64).tobytes())
-        assert h.hexdigest() == digest, name
+        idx = np.linspace(0, len(ref.t) - 1, 6).astype(int)
+        # 1e-5: the stored values are rounded to 1e-6; a changed ego moves them by metres
+        assert ref.x[idx] == pytest.approx(xs, abs=1e-5), name
+        assert ref.speed[idx] == pytest.approx(speeds, abs=1e-5), name
 
 
 def test_style_key_in_the_scenario_file(tmp_path):

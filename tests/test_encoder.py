@@ -5,7 +5,10 @@ import numpy as np
 import pytest
 
 from accelcal.core.errors import BadInput
-from accelcal.sim import encoder, manoeuvres, truth, vehicle
+from accelcal.sim.sensor import encoder
+from accelcal.sim.path import manoeuvres
+from accelcal.sim.vehicle import truth
+from accelcal.sim.vehicle import car as vehicle
 
 
 def test_counts_are_whole_pulses():

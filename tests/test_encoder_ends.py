@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from accelcal.core.errors import BadInput
-from accelcal.sim import encoder
+from accelcal.sim.sensor import encoder
 from accelcal.sim.pipeline import generate_drive
 
 KEYS = {"rmse_vs_a_kin_x", "rmse_vs_a_kin_x_interior", "rmse_vs_a_kin_x_ends", "ends_s"}

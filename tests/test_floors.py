@@ -5,7 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from accelcal.calib.api import NEGLIGIBLE, calibrate, floor_ratio
+from accelcal.calib.api import calibrate
+from accelcal.calib.report import NEGLIGIBLE, floor_ratio
 from accelcal.calib.metrics import rmse
 from accelcal.calib.synthetic import synthetic_drive, synthetic_oracle
 from accelcal.cli import main
@@ -137,7 +138,7 @@ def test_a_constant_truth_gives_a_zero_floor_and_no_ratio():
     assert all(np.isfinite(r["floor_filtered"]) and r["floor_filtered"] <= r["floor_static"] + 1e-12
                for r in rep.rows)
     last = rep.table().splitlines()[-1].split()          # the table's linear z row: ratio column empty
-    assert last[:2] == ["linear", "z"] and last[6] == "-"
+    assert last[:2] == ["linear", "z"] and last[7] == "-"
 
 
 def test_synthetic_floors_and_fallback_to_the_instantaneous_truth():

@@ -11,10 +11,11 @@ import pytest
 from accelcal.calib.features import resolve
 from accelcal.cli import main
 from accelcal.core.errors import BadInput
-from accelcal.sim import allan
+from accelcal.sim.sensor import allan
+from accelcal.sim.sensor.noise import FLICKER_FLOOR
 from accelcal.sim.pipeline import generate_drive
-from accelcal.sim.sensor_spec import load_spec
-from accelcal.sim.sensor_unit import SensorUnit
+from accelcal.sim.sensor.spec_file import load_spec
+from accelcal.sim.sensor.unit import SensorUnit
 
 AX = "xyz"
 #: sha256 of a_raw (float64, (n, 3) C order) of the consumer static drive below, computed on
@@ -144,7 +145,7 @@ def test_gyro_record_is_sized_for_k():
     g = unit.gyro
     tau = plan["tau_k_s"]
     k_var = g.rw_k ** 2 * tau / 3
-    share = k_var / (g.n2 ** 2 / tau + (allan.FLICKER_FLOOR * g.flicker_b) ** 2 + k_var)
+    share = k_var / (g.n2 ** 2 / tau + (FLICKER_FLOOR * g.flicker_b) ** 2 + k_var)
     assert share.min() == pytest.approx(0.9, abs=1e-9)       # the slowest axis sits exactly at the share
     assert allan.gyro_record(unit, 30.0)["hours"] == 30.0     # never shorter than asked
     auto, *_ = allan.static_series("automotive", 0.01, 0)

@@ -13,7 +13,7 @@ import pytest
 
 from accelcal.cli import main
 from accelcal.core.drive import Drive
-from accelcal.sim.encoder import EncoderSpec, acceleration
+from accelcal.sim.sensor.encoder import EncoderSpec, acceleration
 from accelcal.viewer.png import title
 from accelcal.viewer.synthetic import circle_drive
 

@@ -2,8 +2,9 @@
 
 Every ``import`` is read from the source (those inside functions too, which hide the real
 graph), resolved to a module of the package, and checked against the layers of
-``accelcal/__init__.py``: core < {sim, calib} < evaluate < viewer < cli/commands, with the
-simulator and the calibrator side by side (neither imports the other).
+``accelcal/__init__.py``: core < {sim, calib} < {evaluate, viewer} < cli/commands, with the
+simulator and the calibrator side by side, and the evaluation layer and the viewer (neither of a pair
+imports the other).
 """
 from __future__ import annotations
 
@@ -21,11 +22,23 @@ LAYERS = {
     "accelcal": 0, "accelcal.core": 0, "accelcal.models": 0, "accelcal.scenarios": 0, "accelcal.sweeps": 0,
     "accelcal.sim": 1, "accelcal.calib": 1,
     "accelcal.evaluate": 2,
-    "accelcal.viewer": 3,
-    "accelcal.cli": 4, "accelcal.commands": 4, "accelcal.__main__": 4,
+    "accelcal.viewer": 2,
+    "accelcal.cli": 3, "accelcal.commands": 3, "accelcal.__main__": 3,
 }
-#: packages of one layer that must not import each other
-SIDE_BY_SIDE = ("accelcal.sim", "accelcal.calib")
+#: packages of one layer that must not import each other: the simulator and the calibrator; the
+#: evaluation layer and the viewer (the viewer is handed what it shows, the evaluation never draws)
+SIDE_BY_SIDE = (("accelcal.sim", "accelcal.calib"), ("accelcal.evaluate", "accelcal.viewer"))
+#: the rooms of the simulator and what each may import of the others (README, "How a drive is
+#: made"): the seed tree serves every room; the vehicle reads paths and roads; the sensor corrupts
+#: whatever truth it is handed and reads neither; the top floor (pipeline, trajectory, the package
+#: itself) joins them all.
+SIM_ROOMS = {
+    "accelcal.sim.seeds": set(),
+    "accelcal.sim.path": {"accelcal.sim.seeds"},
+    "accelcal.sim.vehicle": {"accelcal.sim.seeds", "accelcal.sim.path"},
+    "accelcal.sim.sensor": {"accelcal.sim.seeds"},
+    "accelcal.sim": {"accelcal.sim.seeds", "accelcal.sim.path", "accelcal.sim.vehicle", "accelcal.sim.sensor"},
+}
 
 
 def _modules() -> dict[str, Path]:
@@ -110,9 +123,37 @@ def test_no_import_points_up_or_sideways(graph):
             lt, pt = _layer(t)
             if lt > lm:
                 bad.append(f"{mods[m]}:{line}: {m} (layer {lm}) imports {t} (layer {lt})")
-            elif lt == lm and pm != pt and pm in SIDE_BY_SIDE and pt in SIDE_BY_SIDE:
+            elif lt == lm and pm != pt and any(pm in g and pt in g for g in SIDE_BY_SIDE):
                 bad.append(f"{mods[m]}:{line}: {m} imports {t}: {pm} and {pt} stand side by side")
     assert not bad, "\n".join(bad)
+
+
+def _room(mod: str) -> str | None:
+    hits = [r for r in SIM_ROOMS if mod == r or mod.startswith(r + ".")]
+    return max(hits, key=len) if hits else None
+
+
+def test_the_simulator_rooms_import_only_what_they_may(graph):
+    mods, edges, _ = graph
+    rooms = {r for m in mods if (r := _room(m))}
+    assert rooms == set(SIM_ROOMS), rooms   # every room is walked (a rename would leave one empty)
+    bad = []
+    for m, targets in edges.items():
+        rm = _room(m)
+        for t, line in targets.items():
+            rt = _room(t)
+            if rm and rt and rt != rm and rt not in SIM_ROOMS[rm]:
+                bad.append(f"{mods[m]}:{line}: {m} ({rm}) imports {t} ({rt})")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_room_rule_catches_a_sensor_that_reads_the_vehicle():
+    """The rule itself, on made-up edges: the sensor reading the truth, the path reading the car."""
+    assert _room("accelcal.sim.sensor.allan.nbk") == "accelcal.sim.sensor"
+    assert _room("accelcal.sim.pipeline") == "accelcal.sim"
+    assert "accelcal.sim.vehicle" not in SIM_ROOMS[_room("accelcal.sim.sensor.chain")]
+    assert "accelcal.sim.vehicle" not in SIM_ROOMS[_room("accelcal.sim.path.road")]
+    assert "accelcal.sim.path" in SIM_ROOMS[_room("accelcal.sim.vehicle.truth")]
 
 
 def test_no_import_cycle(graph):
@@ -160,11 +201,7 @@ def test_no_import_cycle(graph):
 #: at 0.18 s instead of paying torch (1.08 s), rerun (0.37 s) and the rest.
 LAZY_ALLOWED = ("matplotlib", "highway_env", "gymnasium", "ray")
 #: (module, imported module) pairs of the package with a measured reason to stay inside a function.
-LAZY_EDGES = {
-    # the registry imports torch (1.08 s); sweep workers import the synthetic evaluator for
-    # evaluate() only, and pay for it once per worker (tests/test_stress_run.py 14 s -> 48 s)
-    ("accelcal.evaluate.stress.synthetic", "accelcal.calib.registry"),
-}
+LAZY_EDGES: set[tuple[str, str]] = set()
 
 
 def _inner_imports(path: Path) -> list[tuple[int, str]]:
@@ -185,7 +222,7 @@ def test_imports_sit_at_the_top_unless_their_cost_is_measured(graph):
     mods, *_ = graph
     bad = []
     for m, p in mods.items():
-        if _layer(m)[0] >= 4:
+        if _layer(m)[0] >= 3:
             continue
         for line, name in _inner_imports(p):
             if name.split(".")[0] not in LAZY_ALLOWED and (m, name) not in LAZY_EDGES:
@@ -195,7 +232,7 @@ def test_imports_sit_at_the_top_unless_their_cost_is_measured(graph):
 
 def test_the_checker_catches_an_upward_and_a_cyclic_import(tmp_path):
     """The rules themselves, on a made-up graph: an arrow up and a two-module cycle."""
-    assert _layer("accelcal.sim.truth") == (1, "accelcal.sim")
+    assert _layer("accelcal.sim.vehicle.truth") == (1, "accelcal.sim")
     assert _layer("accelcal.commands.drive")[0] > _layer("accelcal.evaluate.stress.run")[0]
     src = tmp_path / "m.py"
     src.write_text("def f():\n    from accelcal.viewer import x\nfrom . import sibling\n")

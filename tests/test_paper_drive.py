@@ -9,9 +9,9 @@ import pytest
 from accelcal.cli import main
 from accelcal.core.cache import Cache
 from accelcal.core.errors import BadInput
-from accelcal.sim import manoeuvres
+from accelcal.sim.path import manoeuvres
 from accelcal.sim.pipeline import generate_drive
-from accelcal.sim.scenario import load_scenario, reference_path
+from accelcal.sim.path.scenario import load_scenario, reference_path
 
 
 def _levels(ref):

@@ -8,7 +8,9 @@ import pytest
 
 from accelcal.core.drive import SIM_REQUIRED, Drive
 from accelcal.core.errors import BadInput
-from accelcal.sim import manoeuvres, pipeline, truth
+from accelcal.sim import pipeline
+from accelcal.sim.path import manoeuvres
+from accelcal.sim.vehicle import truth
 
 
 class CountingCache:
@@ -165,7 +167,6 @@ def test_cli_bad_out_suffix_exits_2(tmp_path, capsys):
 
 def test_cli_untrackable_dynamic_drive_exits_2(tmp_path, capsys):
     """A scenario file asking for 2.7 g on a 15 m circle: the dynamic car cannot follow it."""
-    pytest.importorskip("accelcal.sim.scenario")
     from accelcal.cli import main
 
     spec = tmp_path / "too-fast.toml"

@@ -1,4 +1,4 @@
-"""The road (accelcal.sim.road): grade/bank profiles, ISO 8608 roughness, the analytic quarter car."""
+"""The road (accelcal.sim.path.road): grade/bank profiles, ISO 8608 roughness, the analytic quarter car."""
 from __future__ import annotations
 
 import json
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy import integrate, signal
 
-from accelcal.sim import road
-from accelcal.sim.road import ISO8608, N_MAX, N_MIN, RoadSpec, realise, road_rng
+from accelcal.sim.path import road
+from accelcal.sim.path.road import ISO8608, N_MAX, N_MIN, RoadSpec, realise, road_rng
 
 GRADE = ((10.0, 0.02), (60.0, 0.05), (100.0, 0.05), (180.0, -0.03), (200.0, 0.01))
 BANK = ((0.0, 0.0), (40.0, 4.0), (90.0, -2.5))

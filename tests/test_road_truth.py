@@ -8,8 +8,20 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from accelcal.sim import manoeuvres, pipeline, road, scenario, truth, tyre, vehicle
-from accelcal.sim.road import RoadSpec
+from accelcal.sim import pipeline
+
+from accelcal.sim.path import manoeuvres
+
+from accelcal.sim.path import road
+
+from accelcal.sim.path import scenario
+
+from accelcal.sim.vehicle import truth
+
+from accelcal.sim.vehicle import tyre
+
+from accelcal.sim.vehicle import car as vehicle
+from accelcal.sim.path.road import RoadSpec
 
 G = 9.81
 

@@ -10,8 +10,10 @@ from highway_env.vehicle.behavior import IDMVehicle
 
 from accelcal.cli import main
 from accelcal.core.errors import BadInput
-from accelcal.sim import scenario, smoothing, traffic
-from accelcal.sim.scenario import load_scenario, reference_path
+from accelcal.sim.path import scenario
+from accelcal.sim.path import smoothing
+from accelcal.sim.path import traffic
+from accelcal.sim.path.scenario import load_scenario, reference_path
 
 REQUIRED = {"highway", "highway-fast", "merge", "roundabout", "intersection", "racetrack", "exit", "u-turn",
             "two-way", "static", "skidpad", "brake", "accel-brake", "slalom", "stop-and-go"}

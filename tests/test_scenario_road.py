@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from accelcal.cli import main
-from accelcal.sim import road, scenario
-from accelcal.sim.road import RoadSpec
-from accelcal.sim.scenario import load_scenario, reference_path
+from accelcal.sim.path import road
+from accelcal.sim.path import scenario
+from accelcal.sim.path.road import RoadSpec
+from accelcal.sim.path.scenario import load_scenario, reference_path
 
 MAN = 'description = "test"\nmanoeuvre = "skidpad"\nduration = 5.0\n'
 ENV = 'description = "test"\nenv_id = "racetrack-v0"\nduration = 2.0\n[ego]\npolicy = "continuous"\n' \

@@ -7,7 +7,8 @@ import math
 import pytest
 
 from accelcal.cli import main
-from accelcal.sim import manoeuvres, scenario
+from accelcal.sim.path import manoeuvres
+from accelcal.sim.path import scenario
 
 
 def _json(capsys, *argv):

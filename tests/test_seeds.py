@@ -10,9 +10,11 @@ import pytest
 
 from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput
-from accelcal.sim import pipeline, seeds, sensor, thermal
+from accelcal.sim import pipeline, seeds
+from accelcal.sim.sensor import chain as sensor
+from accelcal.sim.sensor import thermal
 from accelcal.sim.pipeline import DEFAULT_TEMPERATURE, TemperatureProfile
-from accelcal.sim.sensor_unit import SensorUnit
+from accelcal.sim.sensor.unit import SensorUnit
 
 
 def residual(d: Drive) -> np.ndarray:
@@ -115,6 +117,7 @@ def test_cli_drive_power_up(tmp_path, capsys):
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     res = json.loads(cap.out)
-    assert res["power_up"] == 7 and res["unit_seed"] == 1
+    # the CLI's unit is unit 0 whatever --seed is (the API's generate_drive defaults it to seed)
+    assert res["power_up"] == 7 and res["unit_seed"] == 0 and res["seed"] == 1
     m = Drive.load(out).meta
     assert m["power_up"] == 7 and m["seeds"]["power_up"] == 7 and m["seeds"]["scheme"] == seeds.SCHEME

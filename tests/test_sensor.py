@@ -13,7 +13,12 @@ from scipy import signal
 from accelcal.cli import main
 from accelcal.core.errors import BadInput
 from accelcal.core import resources
-from accelcal.sim import noise, sensor, sensor_spec, sensor_unit, thermal
+from accelcal.sim.sensor import noise
+from accelcal.sim.sensor import chain as sensor
+from accelcal.sim.sensor import spec as sensor_spec
+from accelcal.sim.sensor import spec_file
+from accelcal.sim.sensor import unit as sensor_unit
+from accelcal.sim.sensor import thermal
 
 G = sensor_spec.G0
 FS_IN = 1000.0
@@ -23,7 +28,7 @@ ALL_OFF = {f"{s}.enabled": False for s in ("bias", "scale", "misalignment", "noi
 
 def ideal(**overrides) -> sensor_spec.SensorSpec:
     """The ideal preset (everything off) with some terms switched on."""
-    return sensor_spec.load_spec("ideal", {**ALL_OFF, **overrides})
+    return spec_file.load_spec("ideal", {**ALL_OFF, **overrides})
 
 
 def run(spec, f, temp=None, seed=0, unit_seed=1, fs_in=FS_IN):
@@ -38,21 +43,21 @@ def static(n=2000, g=(0.0, 0.0, G)):
 
 # -- presets & specs -----------------------------------------------------------------------------
 def test_presets_listed_and_loadable():
-    names = [p["name"] for p in sensor_spec.list_presets()]
+    names = [p["name"] for p in spec_file.list_presets()]
     assert {"ideal", "consumer", "automotive", "tactical", "paper"} <= set(names)
     for name in names:
-        spec = sensor_spec.load_spec(name)
+        spec = spec_file.load_spec(name)
         assert spec.name == name and spec.description
         # to_dict is load-able again and yields the same spec
-        again = sensor_spec._build(spec.to_dict(), "roundtrip")
+        again = spec_file.build_spec(spec.to_dict(), "roundtrip")
         assert dataclasses.replace(again, source=spec.source) == spec
 
 
 def test_override_and_unit_string_conversion():
-    spec = sensor_spec.load_spec("consumer", {"noise.density_ug": 300.0, "output.range_g": "39.2266 m/s^2"})
+    spec = spec_file.load_spec("consumer", {"noise.density_ug": 300.0, "output.range_g": "39.2266 m/s^2"})
     assert spec.noise.density_ug == (300.0, 300.0, 300.0)
     assert spec.output.range_g == pytest.approx(4.0)
-    spec = sensor_spec.load_spec("consumer", {"noise.density_ug": "0.001 m/s^2/rtHz"})
+    spec = spec_file.load_spec("consumer", {"noise.density_ug": "0.001 m/s^2/rtHz"})
     assert spec.noise.density_ug[0] == pytest.approx(1e-3 / (G * 1e-6))
 
 
@@ -77,7 +82,7 @@ BAD = [
 @pytest.mark.parametrize("override,key", BAD)
 def test_bad_spec_names_the_key(override, key):
     with pytest.raises(BadInput) as exc:
-        sensor_spec.load_spec("consumer", override)
+        spec_file.load_spec("consumer", override)
     assert key in str(exc.value)
 
 
@@ -86,7 +91,7 @@ def test_bad_toml_file_unknown_key_and_exit_2(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(src.replace("density_ug = [110.0, 110.0, 110.0]", "density_ugg = [110.0, 110.0, 110.0]"))
     with pytest.raises(BadInput, match="noise.density_ugg"):
-        sensor_spec.load_spec(str(bad))
+        spec_file.load_spec(str(bad))
     assert main(["sensors", "--show", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "noise.density_ugg" in err and "density_ug" in err and "Traceback" not in err
@@ -98,7 +103,7 @@ def test_bad_toml_file_unknown_key_and_exit_2(tmp_path, capsys):
 
 
 def test_odr_above_input_rate_is_bad_input(capsys):
-    spec = sensor_spec.load_spec("consumer")
+    spec = spec_file.load_spec("consumer")
     unit = sensor_unit.draw_unit(spec, np.random.default_rng(0))
     with pytest.raises(BadInput, match="output.odr_hz"):
         sensor.simulate(unit, static(100), np.full(100, 25.0), 50.0, np.random.default_rng(0))
@@ -119,13 +124,13 @@ def test_cli_sensors_list_and_show(capsys):
     assert main(["sensors", "--show", "automotive", "--json"]) == 0
     shown = json.loads(capsys.readouterr().out)
     assert shown["spec"]["noise"]["density_ug"] == [80.0, 80.0, 80.0]
-    assert shown["spec"] == sensor_spec.load_spec("automotive").to_dict()
+    assert shown["spec"] == spec_file.load_spec("automotive").to_dict()
     assert main(["sensors", "--show", "nonexistent"]) == 2
 
 
 # -- interface, determinism ----------------------------------------------------------------------
 def test_output_shapes_and_instants():
-    spec = sensor_spec.load_spec("automotive")
+    spec = spec_file.load_spec("automotive")
     temp = np.linspace(20, 30, 10_005)
     unit, out = run(spec, static(10_005), temp)
     assert out.fs_out == 100.0 and out.a_raw.shape == (1000, 3) and out.idx.shape == (1000,)
@@ -134,7 +139,7 @@ def test_output_shapes_and_instants():
 
 
 def test_same_seed_bit_identical_different_seed_differs():
-    spec = sensor_spec.load_spec("consumer", {"vibration.enabled": True})
+    spec = spec_file.load_spec("consumer", {"vibration.enabled": True})
     f = static(20_000)
     u1, o1 = run(spec, f, seed=3, unit_seed=7)
     u2, o2 = run(spec, f, seed=3, unit_seed=7)
@@ -148,7 +153,7 @@ def test_same_seed_bit_identical_different_seed_differs():
 
 
 def test_unit_dict_roundtrip_reproduces_output():
-    spec = sensor_spec.load_spec("paper")
+    spec = spec_file.load_spec("paper")
     unit = sensor_unit.draw_unit(spec, np.random.default_rng(5))
     d = json.loads(json.dumps(unit.to_dict()))
     back = sensor_unit.SensorUnit.from_dict(d)
@@ -172,7 +177,7 @@ def test_terms_use_independent_streams():
 
 
 def test_draws_follow_spreads():
-    spec = sensor_spec.load_spec("consumer", {"bias.offset_mg": [5.0, 0.0, 0.0], "bias.offset_3sigma_mg": 30.0})
+    spec = spec_file.load_spec("consumer", {"bias.offset_mg": [5.0, 0.0, 0.0], "bias.offset_3sigma_mg": 30.0})
     b = np.array([sensor_unit.draw_unit(spec, np.random.default_rng(s)).bias for s in range(400)]) / (G * 1e-3)
     assert abs(b[:, 0].mean() - 5.0) < 3 * 10 / math.sqrt(400)
     assert 8.5 < b[:, 1].std() < 11.5  # 3 sigma = 30 mg
@@ -182,7 +187,7 @@ def test_draws_follow_spreads():
 def test_ideal_preset_is_identity():
     rng = np.random.default_rng(0)
     f = rng.normal(size=(5000, 3))
-    _, out = run(sensor_spec.load_spec("ideal"), f)
+    _, out = run(spec_file.load_spec("ideal"), f)
     assert np.array_equal(out.a_raw, f[out.idx])
 
 
@@ -313,16 +318,16 @@ def test_rounding_is_the_default_and_unbiased_on_a_slow_ramp():
     with pytest.raises(BadInput, match="mode"):
         sensor.quantize(y, 0.5, "carry")
     with pytest.raises(BadInput, match="quantization.mode"):
-        sensor_spec.load_spec("consumer", {"quantization.mode": "dither"})
+        spec_file.load_spec("consumer", {"quantization.mode": "dither"})
 
 
 def test_shipped_presets_round_and_old_drives_keep_their_carry():
     """No shipped part documents error feedback; a unit stored by a drive written before
     quantization.mode (boolean quantization.carry) rebuilds with the quantizer it was simulated with."""
-    for p in sensor_spec.list_presets():
-        assert sensor_spec.load_spec(p["name"]).quantization.mode == "round", p["name"]
+    for p in spec_file.list_presets():
+        assert spec_file.load_spec(p["name"]).quantization.mode == "round", p["name"]
     assert sensor_spec.SensorSpec.schema()["quantization"]["mode"]["choices"] == ["round", "error-feedback"]
-    d = sensor_unit.draw_unit(sensor_spec.load_spec("consumer"), np.random.default_rng(0)).to_dict()
+    d = sensor_unit.draw_unit(spec_file.load_spec("consumer"), np.random.default_rng(0)).to_dict()
     for carry, mode in ((True, "error-feedback"), (False, "round")):
         q = {k: v for k, v in d["spec"]["quantization"].items() if k != "mode"}
         old = {**d, "spec": {**d["spec"], "quantization": {**q, "carry": carry}}}
@@ -353,7 +358,7 @@ def test_filter_dc_gain_and_sine_attenuation():
 
 
 def test_oracle_correct_inverts_all_deterministic_terms():
-    spec = sensor_spec.load_spec("paper", {"noise.enabled": False, "gauss_markov.enabled": False,
+    spec = spec_file.load_spec("paper", {"noise.enabled": False, "gauss_markov.enabled": False,
                                       "flicker.enabled": False, "random_walk.enabled": False,
                                       "quantization.enabled": False, "filter.enabled": False})
     rng = np.random.default_rng(2)
@@ -460,7 +465,7 @@ def test_cli_human_output_and_schema(capsys):
 
 @pytest.mark.parametrize("preset", ["ideal", "consumer"])
 def test_non_finite_input_is_bad_input(preset):
-    spec = sensor_spec.load_spec(preset)
+    spec = spec_file.load_spec(preset)
     unit = sensor_unit.draw_unit(spec, np.random.default_rng(0))
     for row in (5, 1003):  # inside a block, in the trailing partial block
         f = static(1005)
@@ -481,8 +486,8 @@ TERM_FIELDS = {"bias": ("bias", "turn_on"), "scale": ("scale", "k2", "k3"), "tem
 @pytest.mark.parametrize("section", sorted(TERM_FIELDS))
 def test_each_term_switches_off(section):
     on = {"vibration.enabled": True, "gauss_markov.sigma_ug": 100.0}
-    unit_on = sensor_unit.draw_unit(sensor_spec.load_spec("paper", on), np.random.default_rng(0))
-    unit_off = sensor_unit.draw_unit(sensor_spec.load_spec("paper", {**on, f"{section}.enabled": False}),
+    unit_on = sensor_unit.draw_unit(spec_file.load_spec("paper", on), np.random.default_rng(0))
+    unit_off = sensor_unit.draw_unit(spec_file.load_spec("paper", {**on, f"{section}.enabled": False}),
                                 np.random.default_rng(0))
     for name in TERM_FIELDS[section]:
         assert np.any(getattr(unit_on, name) != 0) and np.all(getattr(unit_off, name) == 0), name
@@ -491,5 +496,5 @@ def test_each_term_switches_off(section):
         if other != section:
             for name in names:
                 assert np.array_equal(getattr(unit_on, name), getattr(unit_off, name)), (other, name)
-    off = sensor_unit.draw_unit(sensor_spec.load_spec("paper", {"misalignment.enabled": False}), np.random.default_rng(0))
+    off = sensor_unit.draw_unit(spec_file.load_spec("paper", {"misalignment.enabled": False}), np.random.default_rng(0))
     assert np.array_equal(off.C, np.eye(3))

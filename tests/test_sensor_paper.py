@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from accelcal.sim import sensor, sensor_spec, sensor_unit, thermal
+from accelcal.sim.sensor import chain as sensor
+
+from accelcal.sim.sensor import spec as sensor_spec
+
+from accelcal.sim.sensor import spec_file
+
+from accelcal.sim.sensor import unit as sensor_unit
+
+from accelcal.sim.sensor import thermal
 
 FS_IN = 1000.0
 
@@ -32,12 +40,12 @@ def highway_like(duration: float = 1200.0, seed: int = 0, ax_rms: float = 1.5, a
 
 def decompose(unit_seed: int, f: np.ndarray, temp: np.ndarray) -> dict:
     """Raw RMSE, its random part (noise + quantization) and the oracle floor, per axis."""
-    spec = sensor_spec.load_spec("paper")
+    spec = spec_file.load_spec("paper")
     unit = sensor_unit.draw_unit(spec, np.random.default_rng(unit_seed))
     out = sensor.simulate(unit, f, temp, FS_IN, np.random.default_rng(1000 + unit_seed))
     z = np.zeros(3)
     quiet = dataclasses.replace(unit, n2=z, gm_sigma=z, flicker_b=z, rw_k=z,
-                                spec=sensor_spec.load_spec("paper", {"quantization.enabled": False}))
+                                spec=spec_file.load_spec("paper", {"quantization.enabled": False}))
     det = sensor.simulate(quiet, f, temp, FS_IN, np.random.default_rng(1000 + unit_seed))
     truth = f[out.idx]
     rms = lambda e: np.sqrt(np.mean(e ** 2, axis=0))  # noqa: E731

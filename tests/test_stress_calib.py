@@ -95,10 +95,13 @@ def test_real_cells_are_identical_inline_and_in_two_workers(tmp_path):
     run_sweep(spec, tmp_path / "a", backend="inline", cache_dir=cache_dir(tmp_path), log=None)
     run_sweep(spec, tmp_path / "b", backend="local", workers=2, cache_dir=cache_dir(tmp_path), log=None)
     a, b = by_cell(tmp_path / "a"), by_cell(tmp_path / "b")
-    # floor_filtered is a least-squares fit on the whole test drive (cross-drive, issue 16): in this
-    # process numpy may have loaded before conftest set one BLAS thread, and a threaded reduction
-    # moves its last bits (measured 5e-15 relative); every trained number stays bit-identical
-    fa, fb = ({c: [r.pop("floor_filtered") for r in rec["rows"]] for c, rec in d.items()} for d in (a, b))
+    # floor_filtered (a least-squares fit on the whole test drive, cross-drive, issue 16) and
+    # sigma_mean (the pseudo-inverse of J^T J, calib/uncertainty.py): in this process numpy may have
+    # loaded before conftest set one BLAS thread, and a threaded reduction moves their last bits
+    # (measured 5e-15 relative on floor_filtered, 2e-15 on sigma_mean on an AMD EPYC); every trained
+    # number stays bit-identical
+    loose = ("floor_filtered", "sigma_mean")
+    fa, fb = ({c: [r.pop(k) for r in rec["rows"] for k in loose] for c, rec in d.items()} for d in (a, b))
     assert len(a) == 2 and a == b
     assert fa.keys() == fb.keys() and all(fa[c] == pytest.approx(fb[c], rel=1e-9) for c in fa)
     assert all(r["status"] == "ok" and r["rows"][0]["iterations"] > 0 for r in a.values())

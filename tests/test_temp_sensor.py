@@ -1,5 +1,5 @@
 """The temperature sensor (issue 17): ``[temp_sensor]`` in the spec, the unit's offset on its own
-seed stream, :func:`accelcal.sim.thermal.read_temperature` (lag, offset, noise, resolution), the
+seed stream, :func:`accelcal.sim.sensor.thermal.read_temperature` (lag, offset, noise, resolution), the
 drive's ``temp`` (the reading) beside ``temp_true`` (the die), and the oracle on the truth."""
 from __future__ import annotations
 
@@ -14,10 +14,13 @@ from accelcal.core import resources
 from accelcal.core.drive import COLUMNS, Drive
 from accelcal.core.errors import BadInput
 from accelcal.evaluate.oracle import oracle_estimate
-from accelcal.sim import seeds, sensor, thermal
+from accelcal.sim import seeds
+from accelcal.sim.sensor import chain as sensor
+from accelcal.sim.sensor import thermal
 from accelcal.sim.pipeline import generate_drive
-from accelcal.sim.sensor_spec import TempSensorSpec, load_spec
-from accelcal.sim.sensor_unit import (SensorUnit, draw_gyro, draw_temp_sensor, draw_unit, gyro_power_up, power_up,
+from accelcal.sim.sensor.spec import TempSensorSpec
+from accelcal.sim.sensor.spec_file import load_spec
+from accelcal.sim.sensor.unit import (SensorUnit, draw_gyro, draw_temp_sensor, draw_unit, gyro_power_up, power_up,
                                       unit_for)
 
 FS = 100.0

@@ -1,4 +1,4 @@
-"""The timing convention and the band-limited truth (accelcal.sim.sensor, module docstring):
+"""The timing convention and the band-limited truth (accelcal.sim.sensor.chain, module docstring):
 output k is the register at the instant that closes its block; ``f_band`` is the input through the
 sensor's own linear chain, so a perfect unit outputs exactly ``f_band`` and lags ``f_true`` by the
 chain's group delay; with every stochastic term off the oracle inverse leaves only quantization."""
@@ -11,8 +11,13 @@ import pytest
 from scipy import signal
 
 from accelcal.core.errors import BadInput
-from accelcal.sim import noise, pipeline, sensor, sensor_spec, sensor_unit
-from accelcal.sim.sensor_unit import SensorUnit
+from accelcal.sim import pipeline
+from accelcal.sim.sensor import noise
+from accelcal.sim.sensor import chain as sensor
+from accelcal.sim.sensor import spec as sensor_spec
+from accelcal.sim.sensor import spec_file
+from accelcal.sim.sensor import unit as sensor_unit
+from accelcal.sim.sensor.unit import SensorUnit
 
 G = sensor_spec.G0
 FS_IN = 1000.0
@@ -23,7 +28,7 @@ STOCHASTIC_OFF = {f"{s}.enabled": False for s in ("noise", "gauss_markov", "flic
 
 def perfect(preset: str = "consumer") -> sensor_unit.SensorUnit:
     """A unit of ``preset`` with every error term off: only its filter chain (average + low-pass)."""
-    spec = sensor_spec.load_spec(preset, {f"{s}.enabled": False for s in ERRORS})
+    spec = spec_file.load_spec(preset, {f"{s}.enabled": False for s in ERRORS})
     return sensor_unit.draw_unit(spec, np.random.default_rng(0))
 
 
@@ -37,7 +42,7 @@ def sine_input(freq: float, n: int = 40_000) -> np.ndarray:
 
 
 def test_ideal_preset_outputs_its_band_limited_truth_exactly():
-    unit = sensor_unit.draw_unit(sensor_spec.load_spec("ideal"), np.random.default_rng(0))
+    unit = sensor_unit.draw_unit(spec_file.load_spec("ideal"), np.random.default_rng(0))
     f = np.random.default_rng(1).normal(size=(5000, 3))
     out = sensor.simulate(unit, f, np.full(5000, 25.0), FS_IN, np.random.default_rng(0))
     # no filter in the ideal preset: the linear chain is plain sampling at the block ends

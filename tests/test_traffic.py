@@ -1,4 +1,4 @@
-"""highway-env runs (accelcal.sim.traffic, .ego, .highway_adapter) and their smoothing (.smoothing):
+"""highway-env runs (accelcal.sim.path.traffic, .ego, .highway_adapter) and their smoothing (.smoothing):
 frames, ego policies, world frame, events, the neighbour search."""
 from __future__ import annotations
 
@@ -7,9 +7,15 @@ import tomllib
 import numpy as np
 import pytest
 
-from accelcal.sim import highway_adapter, scenario, smoothing, traffic
-from accelcal.sim.scenario import load_scenario
-from accelcal.sim.scenario_spec import parse_scenario
+from accelcal.sim.path import highway_adapter
+
+from accelcal.sim.path import scenario
+
+from accelcal.sim.path import smoothing
+
+from accelcal.sim.path import traffic
+from accelcal.sim.path.scenario import load_scenario
+from accelcal.sim.path.scenario_spec import parse_scenario
 
 
 def _spec(text: str, name="t"):

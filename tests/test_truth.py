@@ -7,8 +7,11 @@ import numpy as np
 import pytest
 
 from accelcal.core.errors import BadInput
-from accelcal.sim import manoeuvres, spline, truth, vehicle
-from accelcal.sim.reference import ReferencePath
+from accelcal.sim.path import manoeuvres
+from accelcal.sim.path import spline
+from accelcal.sim.vehicle import truth
+from accelcal.sim.vehicle import car as vehicle
+from accelcal.sim.path.reference import ReferencePath
 
 G = truth.GRAVITY
 
@@ -186,7 +189,7 @@ def test_unknown_manoeuvre_and_parameter_are_bad_input():
 
 
 def test_presmoothed_coarse_paths_are_interpolated():
-    """A path that says it is already C2-smoothed (accelcal.sim.traffic) is not smoothed a second time."""
+    """A path that says it is already C2-smoothed (accelcal.sim.path.traffic) is not smoothed a second time."""
     t = np.arange(0, 10, 1 / 15)
     ref = ReferencePath(t, 20.0 * t, np.zeros_like(t), np.zeros_like(t), np.full_like(t, 20.0),
                         {"smoothing": {"tau_s": 0.25}})

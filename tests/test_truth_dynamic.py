@@ -8,7 +8,10 @@ from scipy import signal
 
 from accelcal.core.errors import BadInput
 from accelcal.core.vocab import AXES
-from accelcal.sim import manoeuvres, pipeline, truth, vehicle
+from accelcal.sim import pipeline
+from accelcal.sim.path import manoeuvres
+from accelcal.sim.vehicle import truth
+from accelcal.sim.vehicle import car as vehicle
 
 G = truth.GRAVITY
 
@@ -110,7 +113,8 @@ def test_dynamic_reruns_are_bit_identical(car):
 @pytest.mark.slow
 def test_highway_env_lane_change_tracking(car):
     """A highway-env drive with scripted lane changes (highway-fast: LANE_LEFT/RIGHT, hard braking)."""
-    scenario = pytest.importorskip("accelcal.sim.scenario")
+    from accelcal.sim.path import scenario
+
     ref = scenario.reference_path("highway-fast", seed=0)
     assert any(e["kind"] == "lane_change" for e in ref.meta["events"])
     tr = truth.compute_truth(ref, "dynamic", vehicle=car)
@@ -156,7 +160,9 @@ def test_highway_truth_is_quiet_above_20_hz():
     x 4.3e-3; the ramp: 0.53 / 0.08 / 0.11 e-3, most of x from the first second's start)."""
     from dataclasses import replace
 
-    from accelcal.sim import road, scenario
+    from accelcal.sim.path import road
+
+    from accelcal.sim.path import scenario
 
     spec = scenario.load_scenario("highway")
     assert not spec.road.is_flat      # the shipped highway has grades and a class A surface: smooth it here,

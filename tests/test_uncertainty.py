@@ -35,14 +35,17 @@ def test_fir_delta_method_std_is_the_ols_prediction_std(gaussian):
     T = np.stack([train[f"f_band_{a}"] if f"f_band_{a}" in train else train[f"f_true_{a}"] for a in "xyz"], axis=1)
     a = int(round(0.7 * n))
     # independent oracle: numpy lstsq on the training rows, the validation RMS as sigma, and
-    # var = sigma^2 (1 + x~^T (X~^T X~)^-1 x~) (Seber & Wild 1989, sec. 5.1; x~ = [x, 1])
+    # var = sigma^2 + s_w^2 x~^T (X~^T X~)^-1 x~ (Seber & Wild 1989, sec. 5.1; x~ = [x, 1]), where the
+    # parameter part takes s_w, the validation residuals' scatter about their mean: the noise of the
+    # fitted rows, while the drive's offset adds to the prediction only
     Xt = np.column_stack([X[:a], np.ones(a)])
     coef, *_ = np.linalg.lstsq(Xt, T[:a], rcond=None)
     Xv = np.column_stack([X[a:], np.ones(n - a)])
     sigma = np.sqrt(((T[a:] - Xv @ coef) ** 2).mean(axis=0))
+    s_w = (T[a:] - Xv @ coef).std(axis=0)
     Xs = np.column_stack([np.stack([test[f"a_raw_{ax}"] for ax in "xyz"], axis=1), np.ones(test.n)])
     h = np.einsum("ni,ij,nj->n", Xs, np.linalg.inv(Xt.T @ Xt), Xs)
-    want = sigma[None, :] * np.sqrt(1.0 + h)[:, None]
+    want = np.sqrt(sigma[None, :] ** 2 + s_w[None, :] ** 2 * h[:, None])
     y, std = m.predict_with_std(test)
     np.testing.assert_allclose(y, Xs @ coef, rtol=0, atol=1e-8)   # fir_params: a 1e-10 ridge
     np.testing.assert_allclose(std, want, rtol=1e-6)

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from accelcal.core.errors import BadInput
-from accelcal.sim import control, vehicle
+from accelcal.sim.vehicle import control
+from accelcal.sim.vehicle import car as vehicle
 
 
 @pytest.fixture(scope="module")

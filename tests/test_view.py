@@ -10,13 +10,12 @@ import urllib.request
 
 import numpy as np
 import pytest
+import rerun as rr
 
-rr = pytest.importorskip("rerun")
-
-from accelcal.cli import main  # noqa: E402
-from accelcal.core.drive import Drive, import_table  # noqa: E402
-from accelcal.viewer import WebServer, read_recording  # noqa: E402
-from accelcal.viewer.synthetic import circle_drive  # noqa: E402
+from accelcal.cli import main
+from accelcal.core.drive import Drive, import_table
+from accelcal.viewer import WebServer, read_recording
+from accelcal.viewer.synthetic import circle_drive
 
 SERIES = {  # entity -> drive column it must equal, sample for sample
     **{f"/accel/{a}/truth": f"f_true_{a}" for a in "xyz"},
@@ -127,7 +126,6 @@ def test_calibration_and_training_logged(tmp_path, drive):
 
 
 def test_real_model_from_calibrator(tmp_path, capsys, drive_file, drive):
-    pytest.importorskip("accelcal.calib.model")
     from accelcal.calib.api import calibrate
 
     report = calibrate([drive], trainers=("lm",), axes=("x", "y", "z"), seed=0, options={"lm": {"epochs": 8}})
@@ -199,7 +197,6 @@ def test_bad_inputs_exit_2(tmp_path, capsys, drive_file, drive):
 
 
 def test_model_for_another_feature_set_exits_2(tmp_path, capsys, drive, drive_file):
-    pytest.importorskip("accelcal.calib.model")
     from accelcal.calib.api import calibrate
 
     # trained with the gyro features: a recording without w_true_* cannot feed it
@@ -399,7 +396,6 @@ def test_sweep_torn_last_line_ignored(tmp_path, capsys, drive_file):
 def test_real_sweep_view_rebuilds_worst_drive(tmp_path, capsys):
     """End to end with the stress tool: a tiny real sweep, then `view DIR` rebuilds the worst drive
     and retrains its cell, and the raw series equals a fresh generate_drive of that cell."""
-    pytest.importorskip("accelcal.sim.pipeline")
     out = tmp_path / "sweep"
     rc = main(["stress", "--scenarios", "brake", "--sensors", "consumer", "--seeds", "2", "--trainers", "linear",
                "--duration", "10", "--out", str(out), "--backend", "inline", "--cache", str(tmp_path / "cache"),

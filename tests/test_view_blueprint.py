@@ -7,16 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import rerun.blueprint as rrb
 
-pytest.importorskip("rerun")
-import rerun.blueprint as rrb  # noqa: E402
-
-from accelcal.core.drive import Drive  # noqa: E402
-from accelcal.evaluate.stress.worst import FinishedCell  # noqa: E402
-from accelcal.viewer import read_recording, save_drive_recording, save_sweep_recording, split_spans  # noqa: E402
-from accelcal.commands.view import preset_values  # noqa: E402
-from accelcal.viewer.sweep_log import cell_name, order_cells  # noqa: E402
-from accelcal.viewer.synthetic import circle_drive  # noqa: E402
+from accelcal.core.drive import Drive
+from accelcal.evaluate.stress.worst import FinishedCell
+from accelcal.viewer import read_recording, save_drive_recording, save_sweep_recording, split_spans
+from accelcal.commands.view import preset_values
+from accelcal.viewer.sweep_log import cell_name, order_cells
+from accelcal.viewer.synthetic import circle_drive
 
 
 class Trained:

@@ -66,7 +66,7 @@ def test_wheel_holds_the_presets_and_one_top_level_name(installed):
     tops = {n.split("/")[0] for n in names if not n.startswith("accelcal-")}
     assert tops == {"accelcal"}, tops
     for need in ("accelcal/models/car.xml", "accelcal/scenarios/merge.toml", "accelcal/sweeps/example.toml",
-                 "accelcal/sim/sensors/consumer.toml", "accelcal/calib/lm.py", "accelcal/core/drive.py"):
+                 "accelcal/sim/sensor/presets/consumer.toml", "accelcal/calib/lm.py", "accelcal/core/drive.py"):
         assert need in names, need
 
 

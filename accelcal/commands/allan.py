@@ -35,7 +35,10 @@ def add_arguments(p):
                         "walk K to 5 %% per Allan point, 1/sqrt(2(M-1)) with M clusters where K dominates -- 20.6 h "
                         "for consumer -- at least --hours, at most 24 h; with --save: --hours, one time base)")
     p.add_argument("--seed", type=int, default=None, help="noise seed (default 0)")
-    p.add_argument("--unit-seed", type=int, default=None, help="unit seed, as for `accelcal drive` (default: --seed)")
+    p.add_argument("--unit-seed", type=int, default=None,
+                   help="sensor unit, as `accelcal drive --unit-seed` (default 0 whatever --seed is: the unit "
+                        "every drive is of by default). It is unit_seed= of the Python API "
+                        "accelcal.sim.sensor.allan.static_seeds / static_series, where it defaults to seed instead")
     p.add_argument("--power-up", type=int, default=None,
                    help="power cycle of the unit (turn-on bias; default: derived from scenario 'static' and --seed)")
     p.add_argument("--input-hz", type=float, default=None,
@@ -49,7 +52,7 @@ def add_arguments(p):
 def run(args):
     # scipy and the sensor model (allan) and tqdm (progress) stay out of `accelcal --help`
     from accelcal.core.progress import log
-    from accelcal.sim import allan
+    from accelcal.sim.sensor import allan
 
     if args.file is not None:
         given = [f"--{k.replace('_', '-')}" for k in _SIM_ONLY if getattr(args, k) is not None] + \
@@ -71,7 +74,9 @@ def run(args):
         sensor = args.sensor or "automotive"
         hours = 2.0 if args.hours is None else args.hours
         seed = 0 if args.seed is None else args.seed
-        rec = allan.static_seeds(seed, args.unit_seed, args.power_up)
+        # the CLI's unit is unit 0 unless --unit-seed says otherwise (as `accelcal drive`); the API's
+        # static_seeds defaults it to the seed
+        rec = allan.static_seeds(seed, 0 if args.unit_seed is None else args.unit_seed, args.power_up)
         log(f"allan: simulating {sensor} unit {rec['unit_seed']} at rest for {hours:g} h (seed {seed})")
         unit, out, fs_in, f_true = allan.static_series(sensor, hours, seed, rec["unit_seed"],
                                                        parse_overrides(args.set), args.input_hz, rec["power_up"])
@@ -101,6 +106,8 @@ def run(args):
                               "curve_max_ratio_error": gyro["curve_max_ratio_error"],
                               "unit": unit.gyro.to_dict()["realized"], "hours": g_hours,
                               "n_samples": int(len(w_raw)), "record": {k: v for k, v in plan.items() if k != "hours"}}
+            if plan["hours_needed"] is not None:   # of the record analysed (--save, --gyro-hours), not the plan's
+                result["gyro"]["record"]["k_resolved"] = bool(g_hours >= plan["hours_needed"])
             if g_hours != hours:
                 w_raw = None  # not the accelerometer's time base (with --save the gyro keeps --hours)
         result.update({"sensor": unit.spec.name, "hours": hours, "seed": seed, "unit_seed": rec["unit_seed"],
@@ -177,8 +184,9 @@ def render(result) -> str:
         rec = f" over {g['hours']:.3g} h ({g['n_samples']} samples)" if "hours" in g else ""
         lines.append(f"gyro{rec}: N mdps/rtHz two-sided, B deg/h, K mdps/rts")
         if g.get("record", {}).get("k_resolved") is False:
-            lines.append(f"      K dominates from tau {g['record']['tau_k_s']:.0f} s: resolving it to 10 % needs "
-                         f"{g['record']['hours_needed']:.0f} h (--gyro-hours)")
+            rel = 100 / (2 * (g["record"]["clusters"] - 1)) ** 0.5   # IEEE 952 C.1, at tau_k
+            lines.append(f"      K dominates from tau {g['record']['tau_k_s']:.0f} s: resolving it to {rel:.0f} % "
+                         f"needs {g['record']['hours_needed']:.1f} h (--gyro-hours)")
         lines += _nbk_rows(result["gyro"]["axes"], sim, True, result)
         if result["gyro"].get("curve_max_ratio_error") is not None:
             lines.append(f"gyro curve_max_ratio_error {result['gyro']['curve_max_ratio_error']:.3f}")

@@ -1,15 +1,20 @@
 """`accelcal calibrate`: train calibrators on drives and report RMSE against the truth."""
 from __future__ import annotations
 
-import argparse
 import math
 from dataclasses import fields
 
+from accelcal.calib.lm_options import LMOptions
+from accelcal.calib.online import METHODS as ONLINE_METHODS
+from accelcal.calib.online import check_method
+from accelcal.calib.signals import STANDARD_GRAVITY
+from accelcal.calib.protocol import parse_axes
+from accelcal.calib.registry import TRAINERS, titles
 from accelcal.core.errors import BadInput
 from accelcal.core.vocab import REFERENCES, TIMINGS
 
 #: trainlm's parameters (MATLAB ``net.trainParam``) as flags, with their help; the defaults shown are
-#: :class:`accelcal.calib.lm.LMOptions`'s (trainlm's), read when the help is shown (:class:`_LMKnob`).
+#: :class:`accelcal.calib.lm_options.LMOptions`'s (trainlm's: :func:`_knob_help`).
 LM_KNOBS = {   # flag: (type, help, valid, what valid means)
     "--max-fail": (int, "validation failures in a row before stopping, best-validation weights restored; 0: off",
                    lambda v: v >= 0, ">= 0"),
@@ -42,50 +47,24 @@ DESCRIPTION = (
 )
 
 
-class _TrainerFlag(argparse.Action):
-    """``--trainer``, documented from accelcal.calib.registry when its help is shown. The registry
-    imports torch (1.08 s) and cli.py builds this parser for every command, `accelcal --help`
-    included, so it is not read before. The names are checked when calibrate() runs
-    (:func:`accelcal.calib.registry.parse_trainers`: argparse's ``choices`` cannot take a comma list)."""
-
-    help = property(lambda self: _trainer_help(), lambda self, value: None)
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        setattr(namespace, self.dest, values)
-
-
-class _LMKnob(argparse.Action):
-    """One of :data:`LM_KNOBS`; its help names trainlm's default from LMOptions when shown (calib.lm
-    imports torch: see _TrainerFlag)."""
-
-    help = property(lambda self: self._help(), lambda self, value: None)
-
-    def __init__(self, *args, text: str = "", **kwargs):
-        self.text = text
-        super().__init__(*args, **kwargs)
-
-    def _help(self) -> str:
-        # torch: see _TrainerFlag
-        from accelcal.calib.lm import LMOptions
-
-        return (f"{self.text} (trainlm default {getattr(LMOptions(), self.dest):g}; for every trainer of the "
-                "call that has the option)")
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        setattr(namespace, self.dest, values)
-
-
 def _trainer_help() -> str:
-    # torch: see _TrainerFlag
-    from accelcal.calib.registry import TRAINERS
-
-    names = "; ".join(f"{t.name}: {t.title}" for t in TRAINERS.values())
+    """``--trainer``'s help: every trainer's name and title, from the registry's entries (which
+    import no trainer, so no torch: cli.py builds this parser for every command, `accelcal --help`
+    included). The names are checked when calibrate() runs
+    (:func:`accelcal.calib.registry.parse_trainers`: argparse's ``choices`` cannot take a comma list)."""
+    names = "; ".join(f"{name}: {title}" for name, title in titles())
     return f"a trainer, a comma list of them, or all ({names}) (default: lm)"
+
+
+def _knob_help(flag: str, text: str) -> str:
+    """A :data:`LM_KNOBS` flag's help with trainlm's default (LMOptions: a module without torch)."""
+    return (f"{text} (trainlm default {getattr(LMOptions(), _knob(flag)):g}; for every trainer of the "
+            "call that has the option)")
 
 
 def add_arguments(p):
     p.add_argument("drives", nargs="+", metavar="DRIVE", help="drive files (.parquet) or recordings (.csv)")
-    p.add_argument("--trainer", default="lm", action=_TrainerFlag, metavar="NAME[,NAME...]|all")
+    p.add_argument("--trainer", default="lm", metavar="NAME[,NAME...]|all", help=_trainer_help())
     p.add_argument("--reference", default="truth", choices=REFERENCES,
                    help="training target: true specific force, true kinematic acceleration, or the "
                         "encoder-derived longitudinal acceleration (default: truth)")
@@ -114,7 +93,7 @@ def add_arguments(p):
                         "steps per epoch near convergence) or Nielsen's gain ratio (about one)")
     p.add_argument("--epochs", type=int, default=None, help="iteration cap for the network trainers")
     for flag, (kind, text, _, _) in LM_KNOBS.items():
-        p.add_argument(flag, type=kind, default=None, metavar=kind.__name__.upper(), action=_LMKnob, text=text)
+        p.add_argument(flag, type=kind, default=None, metavar=kind.__name__.upper(), help=_knob_help(flag, text))
     p.add_argument("--repeat", type=int, default=None, metavar="N",
                    help="repeat the calibration N times with seeds SEED .. SEED+N-1 (initial weights and the "
                         "paper features' noise input) on the same drives; the table gives mean +/- 95 %% CI, "
@@ -123,6 +102,21 @@ def add_arguments(p):
     p.add_argument("--allow-other-unit", action="store_true",
                    help="accept --test drives of another sensor unit than the training drives (by default "
                         "that is refused: a calibration is of one unit)")
+    p.add_argument("--turn-on-sigma", default="auto", metavar="auto|none|S[,S,S]",
+                   help="the part's turn-on bias repeatability, 1 sigma in m/s^2 (one value, or one per "
+                        "calibrated axis), which the predictive band of a new power-up carries: auto (default) "
+                        "reads the datasheet figure a simulated drive records (its spec's bias.turn_on_mg); "
+                        "a recording needs the number; none estimates the spread from the training drives "
+                        "alone (leave-one-drive-out: nothing with one drive)")
+    p.add_argument("--online", default="none", metavar="|".join(ONLINE_METHODS),
+                   help="the online protocol: none (default: the static map alone), standstill (zero-velocity "
+                        "updates of the new power-up's offset at rest: z from |f| = g, x/y of a level car) or "
+                        "kalman (an encoder-aided Kalman filter with bias, grade and bank states, gyro-aided where "
+                        "the part has one); causal, row by row from each test drive's start, subtracted from every "
+                        "model's output; needs the turn-on prior (--turn-on-sigma)")
+    p.add_argument("--gravity", default="auto", metavar="auto|G",
+                   help="local g in m/s^2 for the online estimators' |f| = g: auto (default) reads the simulated "
+                        "world's from the drive metadata, else the standard 9.80665")
     p.add_argument("--plot-regression", metavar="FILE.png", default=None,
                    help="plot every trainer's test output vs the truth per axis with the least-squares line "
                         "and R (MATLAB plotregression); the JSON gets the slopes, intercepts and R under "
@@ -135,6 +129,39 @@ def parse_hidden(text) -> tuple[int, ...]:
         return tuple(int(h) for h in str(text).split(",") if h.strip())
     except ValueError:
         raise BadInput(f"hidden sizes {text!r} are not integers", field="--hidden") from None
+
+
+def parse_turn_on_sigma(text: str, axes: str) -> float | list[float] | str | None:
+    """``--turn-on-sigma``: ``"auto"``, None for ``none``, or finite numbers >= 0 (one, or one per axis)."""
+    text = str(text).strip()
+    if text in ("auto", "none"):
+        return None if text == "none" else "auto"
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise BadInput(f"{text!r} is not auto, none or numbers in m/s^2", field="--turn-on-sigma") from None
+    if any(not math.isfinite(v) or v < 0 for v in vals):
+        raise BadInput(f"must be finite and >= 0 (m/s^2, 1 sigma), got {text!r}", field="--turn-on-sigma")
+    if len(vals) not in (1, len(axes)):
+        raise BadInput(f"takes one value or one per calibrated axis ({len(axes)}), got {len(vals)}",
+                       field="--turn-on-sigma")
+    return vals[0] if len(vals) == 1 else vals
+
+
+def parse_gravity(text: str, drives) -> float:
+    """``--gravity``: a number (m/s^2, 9.7-9.9: Earth's surface spans 9.78-9.83) or ``auto``: the
+    drives' own (``meta["vehicle"]["gravity"]``, the simulated world's), else the standard g."""
+    if str(text).strip() == "auto":
+        found = {float(g) for d in drives if isinstance(g := ((d.meta or {}).get("vehicle") or {}).get("gravity"),
+                                                            (int, float))}
+        return found.pop() if len(found) == 1 else STANDARD_GRAVITY
+    try:
+        g = float(text)
+    except ValueError:
+        raise BadInput(f"{text!r} is not auto or a number in m/s^2", field="--gravity") from None
+    if not 9.7 <= g <= 9.9:
+        raise BadInput(f"must be Earth's local gravity, 9.7-9.9 m/s^2, got {text!r}", field="--gravity")
+    return g
 
 
 def knob_options(args, trainers) -> dict:
@@ -167,7 +194,7 @@ def run(args):
     # the calibrator imports torch (1.08 s), the oracle scipy.signal (0.73 s): not for `accelcal --help`
     from accelcal.calib.api import calibrate, load_drives
     from accelcal.calib.plots import plot_regression
-    from accelcal.calib.registry import TRAINERS
+    from accelcal.evaluate.datasheet import drive_turn_on_sigma
     from accelcal.evaluate.oracle import oracle_floor
     from accelcal.evaluate.repeat import aggregate, seeds_for
 
@@ -177,11 +204,18 @@ def run(args):
     for flag, path, ext in (("--rerun", args.rerun, ".rrd"), ("--plot-regression", args.plot_regression, ".png")):
         if path and not str(path).endswith(ext):
             raise BadInput(f"{path!r} must end in {ext}", field=flag)
+    check_method(args.online)
+    turn_on = parse_turn_on_sigma(args.turn_on_sigma, parse_axes(args.axes))
     train = load_drives(args.drives, args.map)
     test = load_drives(args.test, args.map) if args.test else None
+    gravity = parse_gravity(args.gravity, [*train, *(test or [])])
+    if turn_on == "auto":
+        # the datasheet figure the drives name; a recording names none and keeps the estimate
+        turn_on = drive_turn_on_sigma([*train, *(test or [])], parse_axes(args.axes))
     reports = [calibrate(train, trainers=args.trainer, reference=args.reference, features=args.features,
                          axes=args.axes, test=test, seed=s, device=args.device, hidden=hidden, options=options,
-                         floor=oracle_floor, timing=args.timing, allow_other_unit=args.allow_other_unit)
+                         floor=oracle_floor, timing=args.timing, allow_other_unit=args.allow_other_unit,
+                         turn_on_sigma=turn_on, online=args.online, gravity=gravity)
                for s in seeds]
     report = reports[0]   # the first seed's: its model is saved, plotted and recorded
     summary = aggregate(reports, [{"seed": s} for s in seeds])

@@ -31,7 +31,11 @@ def add_arguments(p):
                    help="truth mode (default kinematic)")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
     p.add_argument("--seed", type=int, default=0, help="drive seed (scenario, noise); default 0")
-    p.add_argument("--unit-seed", type=int, default=None, help="sensor unit draw seed (default: --seed)")
+    p.add_argument("--unit-seed", type=int, default=0,
+                   help="sensor unit: the manufacturing draw of its scale, bias, misalignment, ... (default 0: "
+                        "every drive is of unit 0 unless this says otherwise, so a new --seed is a new drive and "
+                        "power-up of the same unit). It is unit_seed= of the Python API "
+                        "accelcal.sim.pipeline.generate_drive, where it defaults to seed instead")
     p.add_argument("--power-up", type=int, default=None, metavar="N",
                    help="power cycle of the unit: its turn-on bias, and with the seeds the noise and "
                         "temperature draw (default: derived from scenario and seed, a new cycle per drive)")
@@ -62,7 +66,13 @@ def _parse_lever(text):
 def run(args):
     from pathlib import Path
 
-    from accelcal.sim import pipeline, scenario, scenario_spec, trajectory, vehicle
+    from accelcal.sim import pipeline, trajectory
+
+    from accelcal.sim.path import scenario
+
+    from accelcal.sim.path import scenario_spec
+
+    from accelcal.sim.vehicle import car as vehicle
     from accelcal.core.errors import BadInput
     from accelcal.core.progress import log
 

@@ -13,7 +13,7 @@ DESCRIPTION = (HELP + ". Required: t and a_raw_x/y/z; optional references such a
                "(Savitzky-Golay second derivative over 0.5 s by default). "
                "Example: accelcal import log.csv --map t=time,a_raw_x=ax,a_raw_y=ay,a_raw_z=az,enc_counts=ticks "
                "--encoder radius=0.31,ppr=200 --out drive.parquet")
-#: --encoder keys -> EncoderSpec fields (accelcal.sim.encoder) and their types
+#: --encoder keys -> EncoderSpec fields (accelcal.sim.sensor.encoder) and their types
 ENCODER_KEYS = {"radius": float, "ppr": int, "method": str, "window_s": float, "polyorder": int, "cutoff_hz": float}
 #: largest spread of the sample interval the differentiator accepts, relative to the median
 #: (it assumes uniform sampling: a 1 % jitter changes a 0.5 s Savitzky-Golay window by under one sample)
@@ -27,7 +27,7 @@ def add_arguments(p):
     p.add_argument("--encoder", default=None, metavar="radius=R,ppr=N[,...]",
                    help="derive a_enc from enc_counts: wheel rolling radius R in m and pulses per revolution N "
                         "(counts per revolution as logged); optional method=savgol|butter2, window_s=, polyorder=, "
-                        "cutoff_hz= (accelcal.sim.encoder.EncoderSpec)")
+                        "cutoff_hz= (accelcal.sim.sensor.encoder.EncoderSpec)")
     p.add_argument("--out", required=True, help="drive file to write (.parquet)")
 
 
@@ -50,7 +50,7 @@ def parse_encoder(text: str) -> dict:
 
 
 def _derive_a_enc(drive, params: dict, source: str):
-    from accelcal.sim.encoder import EncoderSpec, acceleration  # scipy.signal, 0.73 s: only --encoder needs it
+    from accelcal.sim.sensor.encoder import EncoderSpec, acceleration  # scipy.signal, 0.73 s: only --encoder needs it
 
     if "enc_counts" not in drive.columns:
         raise BadInput("--encoder derives a_enc from enc_counts, which the recording lacks; map it with "

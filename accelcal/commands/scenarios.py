@@ -17,7 +17,8 @@ def add_arguments(p):
 
 def run(args):
     # numpy and the scenario schema stay out of `accelcal --help`: cli.py imports every command module
-    from accelcal.sim import manoeuvres, scenario
+    from accelcal.sim.path import manoeuvres
+    from accelcal.sim.path import scenario
 
     rows = [s.summary() for s in scenario.list_scenarios()]
     named = {r["name"] for r in rows}
@@ -31,7 +32,7 @@ def run(args):
 
 
 def _manoeuvre_description(doc: str, kind: str) -> str:
-    """The manoeuvre's bullet in accelcal.sim.manoeuvres' docstring (``* ``kind`` -- text``), one line."""
+    """The manoeuvre's bullet in accelcal.sim.path.manoeuvres' docstring (``* ``kind`` -- text``), one line."""
     m = re.search(rf"\* ``{re.escape(kind)}`` -- (.*?)(?=\n\* |\n\n|$)", doc, re.S)
     text = " ".join(m.group(1).split()).replace("``", "") if m else "built-in manoeuvre"
     return f"{text[:1].upper()}{text[1:]} (built-in manoeuvre, no scenario file)"
@@ -40,7 +41,7 @@ def _manoeuvre_description(doc: str, kind: str) -> str:
 def render(result) -> str:
     rows = result["scenarios"]
     if not rows:
-        from accelcal.sim import scenario  # as in run() (which has loaded it already)
+        from accelcal.sim.path import scenario  # as in run() (which has loaded it already)
 
         return f"no scenarios in {scenario.scenario_dir()}"
     w = max(len(r["name"]) for r in rows)

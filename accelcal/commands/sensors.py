@@ -56,21 +56,22 @@ def parse_overrides(items: list[str]) -> dict:
 
 def run(args):
     # numpy (via the spec module) stays out of `accelcal --help`: cli.py imports every command module
-    from accelcal.sim import sensor_spec
+    from accelcal.sim.sensor import spec as sensor_spec
+    from accelcal.sim.sensor import spec_file
 
     if args.schema:
         return {"schema": sensor_spec.SensorSpec.schema()}
     if args.si and not args.show:
         raise BadInput("--si needs --show NAME", field="--si")
     if args.show:
-        spec = sensor_spec.load_spec(args.show, parse_overrides(args.set))
+        spec = spec_file.load_spec(args.show, parse_overrides(args.set))
         out = {"name": spec.name, "source": spec.source, "spec": spec.to_dict()}
         if args.si:
             out["si"] = to_si(out["spec"], sensor_spec.SensorSpec.schema())
         return out
     if args.set:
         raise BadInput("--set needs --show NAME", field="--set")
-    return {"presets": sensor_spec.list_presets()}
+    return {"presets": spec_file.list_presets()}
 
 
 def _si_key(key: str) -> str:

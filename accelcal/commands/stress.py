@@ -8,16 +8,28 @@ from accelcal.core.vocab import TRUTH_MODES
 
 HELP = "sweep calibration over scenarios x sensors x seeds x trainers"
 DESCRIPTION = (
-    HELP + ". Give a TOML spec (see sweeps/example.toml) or flags for the common case; flags override the "
-    "spec's keys. Results go to OUT/results.jsonl (one line per finished cell, appended atomically), the "
+    HELP + ". Give a TOML spec -- a path, or the name of a shipped sweep (listed under SPEC below; "
+    "`accelcal stress example` runs sweeps/example.toml from a checkout or a wheel alike) -- or flags for the "
+    "common case; flags override the spec's keys. Results go to OUT/results.jsonl (one line per finished cell, "
+    "appended atomically), the "
     "report to OUT/summary.md plus PNG plots. A killed sweep continues with `--resume --out OUT`. Example: "
     "accelcal stress --scenarios brake,slalom --sensors automotive,consumer --seeds 2 --trainers lm,linear "
     "--duration 30 --out out/sweep --workers 2"
 )
 
 
+def _shipped() -> str:
+    """The shipped sweeps' names for --help (a glob of the package data, no TOML read)."""
+    from accelcal.core.resources import presets
+
+    names = list(presets("sweep"))
+    return ", ".join(names) if names else "none found"
+
+
 def add_arguments(p):
-    p.add_argument("spec", nargs="?", default=None, metavar="SPEC", help="sweep spec (TOML)")
+    p.add_argument("spec", nargs="?", default=None, metavar="SPEC",
+                   help="sweep spec: a TOML path (an existing path wins), or a shipped sweep by name: "
+                        f"{_shipped()}")
     p.add_argument("--scenarios", metavar="A,B", help="scenario names, comma separated")
     p.add_argument("--sensors", metavar="X,Y", help="sensor preset names, comma separated")
     p.add_argument("--seeds", metavar="N|A:B|a,b", help="N seeds 0..N-1, a range A:B or a list (the repeats: "

@@ -20,6 +20,7 @@ is always safe.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import io
 import json
 import os
@@ -35,18 +36,22 @@ from accelcal.core.progress import log
 CACHE_FORMAT = 1
 
 
-def code_fingerprint(folder: str | os.PathLike, *module_names: str) -> str:
-    """sha256 of the named source files in ``folder`` (the builder's own package).
+def code_fingerprint(*modules: str) -> str:
+    """sha256 of the source of the named modules (dotted names, e.g. ``"accelcal.sim.vehicle.truth"``).
 
     Part of every cache key, so an edit of the code that builds an entry (between
     releases, at the same software version) never serves entries built by the old code.
+    A name that resolves to no source file raises: after a rename, a silently skipped
+    module would let the cache serve entries its edited code no longer builds.
     """
     h = hashlib.sha256()
-    here = Path(folder).resolve()
-    for name in module_names:
-        p = here / name
-        if p.exists():
-            h.update(name.encode() + b"\0" + p.read_bytes())
+    for name in modules:
+        spec = importlib.util.find_spec(name)
+        origin = Path(spec.origin) if spec is not None and spec.origin else None
+        if origin is None or origin.suffix != ".py" or not origin.is_file():
+            raise RuntimeError(f"code_fingerprint: module {name!r} has no source file; update the "
+                               "cache key's module list after a rename")
+        h.update(name.encode() + b"\0" + origin.read_bytes())
     return h.hexdigest()
 
 

@@ -36,7 +36,3 @@ def require_file(path, expected: str) -> str:
     if os.path.isdir(where):
         raise BadInput(f"is a folder, expected {expected}", source=where)
     return where
-
-
-class NotImplementedYet(RuntimeError):
-    """A subcommand whose issue has not landed; exit code 1."""

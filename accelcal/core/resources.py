@@ -1,7 +1,7 @@
 """Presets shipped inside the wheel: scenarios, vehicle models, sensor presets, sweep specs.
 
 Each kind is a data package (``accelcal.scenarios``, ``accelcal.models``,
-``accelcal.sim.sensors``, ``accelcal.sweeps``), mapped from the repository's folders by
+``accelcal.sim.sensor.presets``, ``accelcal.sweeps``), mapped from the repository's folders by
 ``pyproject.toml`` and found with :mod:`importlib.resources`, so an installed wheel finds its
 presets wherever it lives. A user's own files are given by path and never looked up here.
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 #: kind -> (data package, the folder it comes from in the repository, file suffix)
 KINDS = {"scenario": ("accelcal.scenarios", "scenarios", ".toml"),
          "vehicle": ("accelcal.models", "models", ".xml"),
-         "sensor": ("accelcal.sim.sensors", "sim/sensors", ".toml"),
+         "sensor": ("accelcal.sim.sensor.presets", "sim/sensor/presets", ".toml"),
          "sweep": ("accelcal.sweeps", "sweeps", ".toml")}
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 #: Sensor axes, nominal sensor frame: x forward, y left, z up (drive file columns ``*_x/y/z``).
 AXES = ("x", "y", "z")
 
-#: How the truth is made (``accelcal.sim.truth``): ``kinematic`` replays the reference path as
+#: How the truth is made (``accelcal.sim.vehicle.truth``): ``kinematic`` replays the reference path as
 #: prescribed motion through MuJoCo (``mj_inverse``); ``dynamic`` simulates the car tracking it.
 TRUTH_MODES = ("kinematic", "dynamic")
 

@@ -3,7 +3,9 @@
 The evaluation layer may hand the calibrator knowledge a real user has (the datasheet of the
 part), never the realized parameters of the simulated unit (those are the oracle's:
 :mod:`accelcal.evaluate.oracle`). Today that is the turn-on-to-turn-on bias repeatability, which
-``calibrate(turn_on_sigma=)`` puts into the predictive band of a new power cycle.
+``calibrate(turn_on_sigma=)`` puts into the predictive band of a new power cycle: from a preset
+(:func:`turn_on_sigma`) or from the spec a simulated drive records beside its unit
+(:func:`drive_turn_on_sigma`, the spec's ``bias`` table, never the unit's ``realized`` one).
 """
 from __future__ import annotations
 
@@ -12,7 +14,8 @@ from typing import Sequence
 import numpy as np
 
 from accelcal.core.vocab import AXES
-from accelcal.sim.sensor_spec import G0, load_spec
+from accelcal.sim.sensor.spec import G0
+from accelcal.sim.sensor.spec_file import load_spec
 
 
 def turn_on_sigma(sensor: str, axes: Sequence[str], overrides: dict | None = None) -> list[float] | None:
@@ -23,4 +26,22 @@ def turn_on_sigma(sensor: str, axes: Sequence[str], overrides: dict | None = Non
     if not spec.bias.enabled:
         return None
     mg = np.asarray(spec.bias.turn_on_mg, dtype=np.float64)
+    return [float(mg[AXES.index(a)] * G0 * 1e-3) for a in axes]
+
+
+def drive_turn_on_sigma(drives: Sequence, axes: Sequence[str]) -> list[float] | None:
+    """The turn-on repeatability (1 sigma, m/s^2, per axis) of the part the drives were recorded
+    with, read from the datasheet figures their metadata names (``meta["sensor"]["spec"]["bias"]``:
+    ``turn_on_mg`` of the preset the unit was drawn from); None when a drive does not say (a
+    recording: give ``--turn-on-sigma``), the drives name different figures, or the bias term is off."""
+    found = set()
+    for d in drives:
+        bias = (((getattr(d, "meta", None) or {}).get("sensor") or {}).get("spec") or {}).get("bias")
+        if not isinstance(bias, dict) or not bias.get("enabled", True) or "turn_on_mg" not in bias:
+            return None
+        mg = np.broadcast_to(np.asarray(bias["turn_on_mg"], dtype=np.float64), (3,))
+        found.add(tuple(float(v) for v in mg))
+    if len(found) != 1:
+        return None
+    mg = np.asarray(found.pop())
     return [float(mg[AXES.index(a)] * G0 * 1e-3) for a in axes]

@@ -31,7 +31,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from accelcal.calib.api import CalibrationReport, calibrate
+from accelcal.calib.api import calibrate
+from accelcal.calib.report import CalibrationReport
 from accelcal.calib.plots import plot_report
 from accelcal.core.atomic import write_json
 from accelcal.core.cache import Cache

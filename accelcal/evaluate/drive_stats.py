@@ -12,7 +12,7 @@ flagged by ``"accel_source": "a_raw"``.
 accelerometer ``a_raw_*``, and the time spent with ``|a_kin|`` above 1, 2 and 3 m/s^2 (each
 sample counts one median sample interval; ``pct`` is the share of the samples). ``encoder`` is
 the encoder reference's RMS error against ``a_kin_x`` over the whole drive, its interior and its
-first and last second (:func:`accelcal.sim.encoder.error_summary`). A part whose columns the
+first and last second (:func:`accelcal.sim.sensor.encoder.error_summary`). A part whose columns the
 drive lacks is None (a recording without truth has no truth spread, no time above and no encoder
 error).
 
@@ -35,7 +35,7 @@ from accelcal.core.atomic import atomic_path
 from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput
 from accelcal.core.vocab import AXES
-from accelcal.sim.encoder import error_summary
+from accelcal.sim.sensor.encoder import error_summary
 
 SPEED_EDGES = np.arange(0.0, 41.0, 1.0)            # m/s
 ACCEL_EDGES = np.arange(-10.0, 10.5, 0.5)          # m/s^2

@@ -1,13 +1,13 @@
 """The floors: what is left of a simulated drive's error once its unit's TRUE parameters are known.
 
 A drive made by the simulator carries the drawn sensor unit in ``meta["sensor"]``
-(:meth:`accelcal.sim.sensor_unit.SensorUnit.to_dict`). Both floors are scored against the truth
+(:meth:`accelcal.sim.sensor.unit.SensorUnit.to_dict`). Both floors are scored against the truth
 the calibrators are scored against: the truth columns :func:`accelcal.calib.api.calibrate` passes
 in (:func:`accelcal.calib.protocol.truth_columns`: ``f_band``, ``a_band``, or with
 ``timing="instant"`` ``f_true``, ``a_kin``), on the same test rows.
 
 * ``floor_static``: every deterministic error term of the unit undone sample by sample with its
-  true parameters (:func:`accelcal.sim.sensor.oracle_correct`, :func:`oracle_estimate`); noise,
+  true parameters (:func:`accelcal.sim.sensor.chain.oracle_correct`, :func:`oracle_estimate`); noise,
   bias instability, vibration and quantization are left. Against a truth without gravity
   (``a_band``, ``a_kin``) the true gravity part ``f - a`` of each sample (``f_band - a_band``,
   ``f_true - a_kin``) is subtracted from the estimate too.
@@ -20,6 +20,15 @@ in (:func:`accelcal.calib.protocol.truth_columns`: ``f_band``, ``a_band``, or wi
   means the floor is wrong, never that the calibrator is that good. It is a bound, not what a
   calibrator can reach: fitted with hindsight, it learns the test block's own signal, so where
   the truth barely moves (a car cruising straight) it falls to the truth's own spread, near 0.
+
+* ``floor_blind``: ``floor_static`` with one thing not known: the test drive's own turn-on bias.
+  Its unit's true parameters with the TRAINING drives' mean turn-on bias in place of its own
+  (:func:`blind_unit`): what any calibration fitted on earlier power-ups can do about the offset
+  without an online estimate of the new one. A yardstick for the bias, not a floor: it corrects
+  sample by sample, so a fit that averages drift can land a little under it. Where the raw output
+  beats it, the unit's fixed offset happens to be smaller than its turn-on change, and no
+  calibration from those power-ups can beat raw on that axis (rows ``raw_beats_floor_blind``).
+  None without training drives of the same unit.
 
 The taps read the drive's own samples around the scored rows (in a drive cut into blocks, the
 validation rows before the test block) and never another drive's: at a drive's ends the
@@ -36,6 +45,7 @@ A recording has no unit behind it, and no floor. :class:`OracleFloor` is the ``f
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -45,8 +55,8 @@ from numpy.lib.stride_tricks import sliding_window_view
 from accelcal.core.vocab import AXES
 
 from accelcal.calib.protocol import column_prefix
-from accelcal.sim.sensor import oracle_correct
-from accelcal.sim.sensor_unit import SensorUnit
+from accelcal.sim.sensor.chain import oracle_correct
+from accelcal.sim.sensor.unit import SensorUnit
 
 #: Half-width of the non-causal FIR window of ``floor_filtered``, in seconds (taps -W..+W): many
 #: times the group delay of every preset's filters (at most ~15 ms) and 6x the 8 causal taps of the
@@ -83,6 +93,40 @@ def oracle_estimate(drive, rows: slice | None = None) -> np.ndarray | None:
     return np.asarray(oracle_correct(unit, a_raw, np.asarray(drive[col])[sl]), dtype=np.float64)
 
 
+def blind_unit(test_unit: dict, train_units: Sequence[dict]) -> dict | None:
+    """``test_unit`` (a drive's ``meta["sensor"]``) with the mean turn-on bias of ``train_units`` in
+    place of its own, or None when a training drive carries no unit or another unit (other
+    realized fixed parameters: a cross-unit test has no blind floor to speak of)."""
+    if not train_units or not isinstance(test_unit, dict) or any(not isinstance(u, dict) for u in train_units):
+        return None
+    fixed = {k: v for k, v in test_unit.get("realized", {}).items() if k != "turn_on"}
+    if any({k: v for k, v in u.get("realized", {}).items() if k != "turn_on"} != fixed for u in train_units):
+        return None
+    blind = copy.deepcopy(test_unit)
+    blind["realized"]["turn_on"] = np.mean([u["realized"]["turn_on"] for u in train_units], axis=0).tolist()
+    return blind
+
+
+def blind_estimate(train: Sequence) -> Estimate:
+    """The :func:`oracle_estimate` of a test drive whose unit has the training drives' mean turn-on
+    bias (:func:`blind_unit`): the static estimate behind ``floor_blind``."""
+    units = [(getattr(d, "meta", None) or {}).get("sensor") for d in train]
+
+    def estimate(drive, rows: slice | None = None) -> np.ndarray | None:
+        meta = getattr(drive, "meta", None) or {}
+        blind = blind_unit(meta.get("sensor"), units)
+        if blind is None:
+            return None
+        return oracle_estimate(_with_meta(drive, {**meta, "sensor": blind}), rows)
+
+    return estimate
+
+
+def _with_meta(drive, meta: dict):
+    """The drive's columns under other metadata (no copy of the columns)."""
+    return type(drive)(drive.columns, meta)
+
+
 def in_truth_units(drive, rows: slice, est: np.ndarray, prefix: str) -> np.ndarray | None:
     """The (n, 3) specific-force estimate as an estimate of the truth ``prefix`` on ``rows``: itself
     for a specific force, minus the true gravity part ``f - a`` of each sample for an acceleration
@@ -105,10 +149,12 @@ def taps(drive, window_s: float) -> int:
 
 
 def floors(drives: Sequence, rows: Sequence[slice], truth: Sequence[str], *, estimate: Estimate = oracle_estimate,
-           window_s: float = WINDOW_S) -> dict | None:
+           window_s: float = WINDOW_S, blind: Estimate | None = None) -> dict | None:
     """``floor_static`` and ``floor_filtered`` (lists, one per ``truth`` column) over ``rows`` of
     ``drives`` (module docstring), with the window used (``window_s``, ``taps``), the fitted
-    ``coefficients`` and the scored ``rows``; None if a drive has no estimate."""
+    ``coefficients`` and the scored ``rows``; None if a drive has no estimate. With ``blind`` (the
+    static estimate without the test drive's turn-on, :func:`blind_estimate`), ``floor_blind`` too
+    (a list, or None where a drive has no blind estimate)."""
     prefix = column_prefix(truth[0])
     if any(column_prefix(c) != prefix or c[-1] not in AXES for c in truth):
         return None
@@ -146,7 +192,23 @@ def floors(drives: Sequence, rows: Sequence[slice], truth: Sequence[str], *, est
         sse += np.einsum("ij,ij->j", e, e)
     return {"floor_static": [float(v) for v in floor_static],
             "floor_filtered": [float(v) for v in np.sqrt(sse / n_rows)],
+            "floor_blind": None if blind is None else _static_rmse(scored, truth, idx, prefix, blind),
             "window_s": float(window_s), "taps": int(w), "coefficients": int(coef.shape[0]), "rows": int(n_rows)}
+
+
+def _static_rmse(scored, truth: Sequence[str], idx: list[int], prefix: str, estimate: Estimate) -> list[float] | None:
+    """RMSE per truth column of a per-sample static estimate over the scored rows, or None."""
+    err, n = np.zeros(len(truth)), 0
+    for d, r in scored:
+        sl = slice(r.start, r.stop)
+        est = estimate(d, sl)
+        est = None if est is None else in_truth_units(d, sl, est, prefix)
+        if est is None:
+            return None
+        y = np.stack([np.asarray(d[c], dtype=np.float64)[sl] for c in truth], axis=1)
+        err += np.sum((y - est[:, idx]) ** 2, axis=0)
+        n += len(y)
+    return [float(v) for v in np.sqrt(err / n)]
 
 
 def _designs(parts, w: int):
@@ -177,15 +239,18 @@ def _fit(parts, w: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class OracleFloor:
-    """The ``floor`` hook of :func:`accelcal.calib.api.calibrate`: ``(drives, rows, truth) ->
-    {"floor_static", "floor_filtered", ...} | None`` from a per-sample static ``estimate``
-    (the simulated unit's inverse by default; any other, e.g. a synthetic drive's known one)."""
+    """The ``floor`` hook of :func:`accelcal.calib.api.calibrate`: ``(drives, rows, truth, train=) ->
+    {"floor_static", "floor_filtered", "floor_blind", ...} | None`` from a per-sample static
+    ``estimate`` (the simulated unit's inverse by default; any other, e.g. a synthetic drive's known
+    one, which has no blind variant: ``floor_blind`` is then None)."""
 
     estimate: Estimate = oracle_estimate
     window_s: float = WINDOW_S
 
-    def __call__(self, drives: Sequence, rows: Sequence[slice], truth: Sequence[str]) -> dict | None:
-        return floors(drives, rows, truth, estimate=self.estimate, window_s=self.window_s)
+    def __call__(self, drives: Sequence, rows: Sequence[slice], truth: Sequence[str], *,
+                 train: Sequence | None = None) -> dict | None:
+        blind = blind_estimate(train) if train and self.estimate is oracle_estimate else None
+        return floors(drives, rows, truth, estimate=self.estimate, window_s=self.window_s, blind=blind)
 
 
 #: The floors of simulated drives (their unit in ``meta["sensor"]``).

@@ -4,7 +4,7 @@ Protocol (same network, same data, same initial weights for every method of a se
 
 * data, per seed ``s`` (:func:`seed_drives`): two independent drives of ONE simulated unit of
   the ``paper`` sensor preset (a low-cost part whose raw longitudinal RMSE is ~0.8 m/s^2, the
-  level the paper's 96 % reduction implies), scenario ``stop-and-go`` (:mod:`accelcal.sim.manoeuvres`:
+  level the paper's 96 % reduction implies), scenario ``stop-and-go`` (:mod:`accelcal.sim.path.manoeuvres`:
   seeded cycles of target speeds 20-110 km/h or stops, accelerating at 0.8-3.5 m/s^2, braking at
   0.8-7 m/s^2, cruise 1-6 s, stand 1-4 s, all drawn per phase), 180 s each. The training drive
   is ``seed=s, unit_seed=s``, cut chronologically 85 / 15 into training and validation blocks;

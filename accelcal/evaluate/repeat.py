@@ -25,7 +25,8 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Sequence
 
-from accelcal.calib.api import CalibrationReport, calibrate, floor_ratio
+from accelcal.calib.api import calibrate
+from accelcal.calib.report import CalibrationReport, floor_ratio
 from accelcal.core.errors import BadInput
 from accelcal.evaluate.stats import fmt, summarize, win_rate
 

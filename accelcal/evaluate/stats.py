@@ -32,9 +32,13 @@ def summarize(values: Iterable[float | None]) -> dict:
     if not vals:
         return out
     a = np.asarray(vals)
-    out.update(mean=float(a.mean()), min=float(a.min()), max=float(a.max()))
+    # shifted data (Chan, Golub & LeVeque 1983, "Algorithms for computing the sample variance"):
+    # about the first value, so repeats that agree to the bit (a closed-form trainer) have exactly
+    # their value as mean and 0 as spread, where sum/n can round off the value and leave 1e-18
+    d = a - a[0]
+    out.update(mean=float(a[0] + d.mean()), min=float(a.min()), max=float(a.max()))
     if len(a) > 1:
-        s = float(a.std(ddof=1))
+        s = float(d.std(ddof=1))
         out["std"] = s
         out["ci95"] = float(_st.t.ppf(0.975, len(a) - 1) * s / math.sqrt(len(a)))
     return out

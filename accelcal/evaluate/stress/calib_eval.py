@@ -22,7 +22,7 @@ Protocols (the train / test data of one cell; ``k`` = ``train_fraction`` of the 
   so the same unit throughout.
 
 Swept keys: dotted sensor keys (``noise.density_ug``, ``flicker.b_ug``,
-``misalignment.cross_axis_3sigma_pct``, ... validated by ``accelcal.sim.sensor_spec.load_spec``)
+``misalignment.cross_axis_3sigma_pct``, ... validated by ``accelcal.sim.sensor.spec.load_spec``)
 go to ``sensor_overrides``; keys under ``drive.`` set the temperature profile of the
 drive (:class:`accelcal.sim.pipeline.TemperatureProfile`): ``drive.temp_start_c``,
 ``drive.temp_end_c``, ``drive.temp_tau_s`` and ``drive.temp_swing_c``
@@ -44,8 +44,8 @@ import torch
 
 # Not used here: generate_drive imports them inside a function, and a worker imports them once,
 # with this module, so that the first cell's sim_s does not carry scipy.signal (0.73 s).
-import accelcal.sim.sensor  # noqa: F401
-import accelcal.sim.thermal  # noqa: F401
+import accelcal.sim.sensor.chain  # noqa: F401
+import accelcal.sim.sensor.thermal  # noqa: F401
 from accelcal.core.cache import Cache
 from accelcal.core.errors import BadInput
 
@@ -55,8 +55,9 @@ from accelcal.calib.protocol import reference_columns
 from accelcal.calib.registry import TRAINERS
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.evaluate.stress.grid import sensor_variants
-from accelcal.sim import manoeuvres, sensor_spec
-from accelcal.sim import scenario as _scenario
+from accelcal.sim.path import manoeuvres
+from accelcal.sim.sensor import spec_file
+from accelcal.sim.path import scenario as _scenario
 from accelcal.sim.pipeline import DEFAULT_TEMPERATURE, generate_drive
 
 DRIVE_KEYS = ("drive.temp_start_c", "drive.temp_end_c", "drive.temp_tau_s", "drive.temp_swing_c")
@@ -123,7 +124,7 @@ def check(spec) -> None:
     for v in sensor_variants(spec):
         sensor, _ = split_params(dict(v.params), where)
         try:
-            sensor_spec.load_spec(v.preset, sensor or None)
+            spec_file.load_spec(v.preset, sensor or None)
         except BadInput as exc:
             raise BadInput(f"sensor {v.label!r}: {exc}", source=where, field="sensors") from None
 

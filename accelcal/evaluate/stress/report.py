@@ -19,7 +19,8 @@ from accelcal.core.vocab import AXES
 from accelcal.evaluate.stats import fmt, summarize as summarize_values, win_rate
 from accelcal.evaluate.stress.spec import format_value
 from accelcal.evaluate.stress.store import load_sweep
-from accelcal.sim.sensor_spec import SensorSpec, load_spec
+from accelcal.sim.sensor.spec import SensorSpec
+from accelcal.sim.sensor.spec_file import load_spec
 
 JSON_ROW_KEYS = ("scenario", "sensor", "seed", "trainer", "protocol", "axis", "rmse", "raw_rmse",
                  "reduction_pct", "seconds")

@@ -48,7 +48,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from accelcal.core.errors import BadInput, require_file
+from accelcal.core import resources
+from accelcal.core.errors import BadInput, did_you_mean, require_file
 from accelcal.core.vocab import AXES, TRUTH_MODES
 
 PROTOCOLS = ("cross-drive", "same", "cross-scenario", "cross-unit")
@@ -172,10 +173,46 @@ def sensor_label(preset: str, overrides: Mapping[str, Any]) -> str:
 
 
 # -- parsing ------------------------------------------------------------------------
+#: the repository folder of the shipped sweep specs (package data ``accelcal.sweeps`` in a wheel)
+SHIPPED_FOLDER = "sweeps"
+
+
+def shipped_specs() -> dict[str, Path]:
+    """``{name: path}`` of the sweep specs shipped with accelcal (``sweeps/NAME.toml``), sorted by name."""
+    return resources.presets("sweep")
+
+
+def resolve_spec(name_or_path: str | os.PathLike) -> Path:
+    """The spec file ``name_or_path`` means, in a checkout and from a wheel alike.
+
+    An existing path wins. Otherwise a shipped sweep by name (``example``) or by its repository
+    path (``sweeps/example.toml`` or ``example.toml``, which a checkout has on disk and an installed
+    wheel has as package data). Anything else is :class:`BadInput` with a did-you-mean over the
+    shipped names.
+    """
+    s = str(name_or_path)
+    path = Path(s)
+    if path.exists():
+        return path
+    shipped = shipped_specs()
+    if s in shipped:
+        return shipped[s]
+    if path.suffix == ".toml" and path.parent in (Path("."), Path(SHIPPED_FOLDER)) and path.stem in shipped:
+        return shipped[path.stem]
+    known = ", ".join(shipped) or "none"
+    if path.suffix or "/" in s or os.sep in s:
+        raise BadInput(f"file does not exist{did_you_mean(path.stem, shipped)} (shipped sweeps: {known})",
+                       source=s)
+    raise BadInput(f"unknown sweep {s!r}{did_you_mean(s, shipped)} (shipped sweeps: {known}; "
+                   "or give a path to a .toml file)", field="SPEC")
+
+
 def load_spec_file(path: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> SweepSpec:
-    """Read a TOML sweep spec; ``overrides`` (e.g. from CLI flags) replace top-level keys."""
-    path = Path(path)
-    where = require_file(path, "a TOML sweep spec")
+    """Read a TOML sweep spec, a path or a shipped sweep's name (:func:`resolve_spec`);
+    ``overrides`` (e.g. from CLI flags) replace top-level keys."""
+    given_path = Path(path)
+    path = resolve_spec(path)
+    where = require_file(path, "a TOML sweep spec") if path == given_path else resources.display_path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

@@ -24,6 +24,7 @@ import hashlib
 import math
 import time
 
+from accelcal.calib.registry import TRAINERS
 from accelcal.core.errors import BadInput
 
 KNOWN_SCENARIOS = ("brake", "slalom", "highway", "merge", "skidpad", "static")
@@ -34,11 +35,6 @@ _SENSOR_NOISE = {"automotive": 100.0, "consumer": 250.0, "tactical": 40.0}
 
 
 def check(spec) -> None:
-    # The trainer registry imports torch (1.08 s). Every sweep worker imports this module for
-    # evaluate(), which needs no trainer names, so only the parent's check pays for it
-    # (tests/test_stress_run.py: 14 s with the import here, 48 s with it at the top).
-    from accelcal.calib.registry import TRAINERS
-
     opts = spec.options
     for field, names, known in (("scenarios", spec.scenarios, opts.get("known_scenarios", KNOWN_SCENARIOS)),
                                 ("sensors", [s.preset for s in spec.sensors],

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
-from accelcal.calib.api import NEGLIGIBLE, calibrate
+from accelcal.calib.api import calibrate
+from accelcal.calib.report import NEGLIGIBLE
 from accelcal.core.cache import Cache
 from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput

@@ -35,7 +35,7 @@ import math
 import numpy as np
 
 from accelcal.core.errors import BadInput
-from accelcal.sim.reference import ReferencePath
+from accelcal.sim.path.reference import ReferencePath
 
 KINDS = ("static", "skidpad", "brake", "accel-brake", "stop-and-go", "slalom", "lane-change")
 DEFAULTS: dict[str, dict] = {

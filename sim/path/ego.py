@@ -3,7 +3,7 @@
 * ``idm`` -- after reset the ego is replaced by a self-driving :class:`IDMVehicle`
   (IDM car following + MOBIL lane changes), following a route to ``destination`` if given.
 * ``script`` -- the env's MDPVehicle ego gets :class:`DiscreteMetaAction` events at given
-  times (``IDLE`` in between; :func:`accelcal.sim.traffic.run_traffic` sends them).
+  times (``IDLE`` in between; :func:`accelcal.sim.path.traffic.run_traffic` sends them).
 * ``continuous`` -- after reset the ego is replaced by a plain kinematic Vehicle driven through
   :class:`ContinuousAction` (acceleration, steering) every frame by :class:`LaneKeeper`: lane
   keeping along a route with scheduled lane changes (the cascade of highway-env's
@@ -19,7 +19,7 @@ Driver styles (``[ego] style`` of the scenario file, ``accelcal drive --driver``
 controller time constants and, for the ``idm`` policy, its IDM/MOBIL parameters, and
 ``aggressive`` adds scheduled hard brakes and emergency lane changes (:class:`StyleEvents`).
 
-highway-env is imported inside the functions, as in :mod:`accelcal.sim.highway_adapter`
+highway-env is imported inside the functions, as in :mod:`accelcal.sim.path.highway_adapter`
 (0.98 s at import, only highway-env scenarios need it).
 """
 from __future__ import annotations

@@ -13,7 +13,7 @@ below ~1 m/s the tangent is ill-defined, so the heading blends into the smoothed
 highway-env body heading there. If the smoothed path strays more than
 ``MAX_DEVIATION_M`` from the raw positions, tau is halved until it does not.
 
-:func:`reference_from_traffic` runs highway-env (:func:`accelcal.sim.traffic.run_traffic`)
+:func:`reference_from_traffic` runs highway-env (:func:`accelcal.sim.path.traffic.run_traffic`)
 ``END_MARGIN_S`` past the requested end, smooths and cuts the run; an ego crash, a path
 that cannot be smoothed within ``MAX_DEVIATION_M`` or an acceleration of ``MAX_ACCEL`` or
 more retries with the next seed, up to the scenario's ``max_retries``.
@@ -26,9 +26,9 @@ import numpy as np
 from scipy.interpolate import make_smoothing_spline
 
 from accelcal.core.errors import BadInput
-from accelcal.sim import traffic
-from accelcal.sim.highway_adapter import highway_env_version
-from accelcal.sim.reference import ReferencePath
+from accelcal.sim.path import traffic
+from accelcal.sim.path.highway_adapter import highway_env_version
+from accelcal.sim.path.reference import ReferencePath
 
 MAX_DEVIATION_M = 0.3
 END_MARGIN_S = 2.0  # simulated past the requested end, then cut (see reference_from_traffic)

@@ -16,7 +16,7 @@ Two fits, chosen by the sample spacing of the path or explicitly:
 
 Default (``method="auto"``): interpolate when the median sample spacing is at most
 ``AUTO_MAX_DT`` (20 ms) or when the path says it is already C2-smoothed (a
-``meta["smoothing"]`` entry, as :mod:`accelcal.sim.smoothing` writes for highway-env paths:
+``meta["smoothing"]`` entry, as :mod:`accelcal.sim.path.smoothing` writes for highway-env paths:
 smoothing twice would only add lag), smooth otherwise. A path may force a choice
 through ``meta["spline"] = {"method": "interpolate"|"smooth", "lam": float}``.
 """
@@ -28,7 +28,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline, make_smoothing_spline
 
 from accelcal.core.errors import BadInput
-from accelcal.sim.reference import ReferencePath
+from accelcal.sim.path.reference import ReferencePath
 
 AUTO_MAX_DT = 0.02
 METHODS = ("auto", "interpolate", "smooth")

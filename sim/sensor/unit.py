@@ -1,12 +1,12 @@
 """One manufactured sensor unit: the realized parameters of a part drawn from its spec.
 
-:func:`draw_unit` realizes a unit from a :class:`~accelcal.sim.sensor_spec.SensorSpec`'s means
+:func:`draw_unit` realizes a unit from a :class:`~accelcal.sim.sensor.spec.SensorSpec`'s means
 and 3-sigma spreads (``N(mean, (spread/3)^2)``); :func:`power_up` redraws only what changes at a
 power-up (the turn-on bias); :func:`unit_for` is unit ``unit_seed`` at power cycle ``power_up``
 on the seed tree of :mod:`accelcal.sim.seeds`, what every caller builds. :class:`SensorUnit`
 holds the realized parameters in SI (m/s^2, 1, rad, s, K) and round-trips through a drive's
 ``meta["sensor"]`` (:meth:`SensorUnit.to_dict`, :meth:`SensorUnit.from_dict`), so the
-simulator's forward model and its oracle inverse (:mod:`accelcal.sim.sensor`) can be rerun on a
+simulator's forward model and its oracle inverse (:mod:`accelcal.sim.sensor.chain`) can be rerun on a
 saved drive. :class:`GyroUnit` is the same for the part's gyroscope (``SensorUnit.gyro``; drawn
 by :func:`unit_for` on the gyro's own streams of the seed tree, ``None`` when the spec has none).
 The temperature sensor's offset (``SensorUnit.temp_offset_c``, :func:`draw_temp_sensor`) is drawn
@@ -22,8 +22,11 @@ import numpy as np
 
 from accelcal.core.errors import BadInput
 
-from accelcal.sim import noise, seeds
-from accelcal.sim.sensor_spec import G0, SensorSpec, _build
+from accelcal.sim import seeds
+
+from accelcal.sim.sensor import noise
+from accelcal.sim.sensor.spec import G0, SensorSpec
+from accelcal.sim.sensor.spec_file import build_spec
 
 
 def _rot_zyx(rpy: np.ndarray) -> np.ndarray:
@@ -166,7 +169,7 @@ class SensorUnit:
         spec_d = d["spec"]
         if not isinstance(spec_d, dict):
             raise BadInput("'spec' is not a table", source=where)
-        spec = _build(_legacy_spec(spec_d), d.get("spec_source", where))
+        spec = build_spec(_legacy_spec(spec_d), d.get("spec_source", where))
         vals = _arrays(d, _UNIT_ARRAYS, {"cross": (3, 3), "order_amp": (len(spec.vibration.orders), 3)}, where)
         gyro = GyroUnit.from_dict(d["gyro"]) if "gyro" in d else None
         return cls(spec=spec, **vals, gyro=gyro, temp_offset_c=_temp_offset(d.get("temp_sensor")))

@@ -2,12 +2,12 @@
 
 The shipped scenarios are package data (``scenarios/*.toml``, found like the sensor presets
 through :func:`accelcal.core.resources.presets`); ``$ACCELCAL_SCENARIOS`` names another
-folder instead. A file is validated into a :class:`~accelcal.sim.scenario_spec.ScenarioSpec`
-(:mod:`accelcal.sim.scenario_spec`, which documents the format). :func:`reference_path` turns
-a spec into the ego's path: a canonical manoeuvre (:mod:`accelcal.sim.manoeuvres`) or a
-highway-env run smoothed to C2 (:mod:`accelcal.sim.smoothing`), through the cache when given.
+folder instead. A file is validated into a :class:`~accelcal.sim.path.scenario_spec.ScenarioSpec`
+(:mod:`accelcal.sim.path.scenario_spec`, which documents the format). :func:`reference_path` turns
+a spec into the ego's path: a canonical manoeuvre (:mod:`accelcal.sim.path.manoeuvres`) or a
+highway-env run smoothed to C2 (:mod:`accelcal.sim.path.smoothing`), through the cache when given.
 A scenario with a ``[road]`` table (grade, banking, ISO 8608 roughness) carries it in the path's
-``meta["surface"]`` (:meth:`accelcal.sim.road.RoadSpec.to_dict`; rebuild it with ``RoadSpec.from_dict``);
+``meta["surface"]`` (:meth:`accelcal.sim.path.road.RoadSpec.to_dict`; rebuild it with ``RoadSpec.from_dict``);
 a flat road adds nothing, so the paths of scenarios without ``[road]`` are what they were.
 """
 from __future__ import annotations
@@ -25,19 +25,19 @@ from accelcal.core.cache import Cache, code_fingerprint
 from accelcal.core.drive import json_default
 from accelcal.core.errors import BadInput, did_you_mean
 from accelcal.core.resources import data_dir, presets
-from accelcal.sim import manoeuvres
-from accelcal.sim.highway_adapter import highway_env_version
-from accelcal.sim.reference import ReferencePath
-from accelcal.sim.scenario_spec import ScenarioSpec, parse_scenario
-from accelcal.sim.smoothing import reference_from_traffic
+from accelcal.sim.path import manoeuvres
+from accelcal.sim.path.highway_adapter import highway_env_version
+from accelcal.sim.path.reference import ReferencePath
+from accelcal.sim.path.scenario_spec import ScenarioSpec, parse_scenario
+from accelcal.sim.path.smoothing import reference_from_traffic
 
 SCENARIOS_ENV = "ACCELCAL_SCENARIOS"
 #: Bump when the meaning of a scenario file or the traffic/smoothing code changes
 #: in a way that changes the reference path (invalidates cached entries).
 REFERENCE_FORMAT = 1
 #: The modules that turn a scenario into a path: an edit of one invalidates cached paths.
-PATH_MODULES = ("scenario.py", "scenario_spec.py", "highway_adapter.py", "ego.py", "traffic.py", "smoothing.py",
-                "manoeuvres.py", "reference.py", "road.py")
+PATH_MODULES = tuple(f"accelcal.sim.path.{m}" for m in (
+    "scenario", "scenario_spec", "highway_adapter", "ego", "traffic", "smoothing", "manoeuvres", "reference", "road"))
 
 
 # -- loading --------------------------------------------------------------------
@@ -134,7 +134,7 @@ def reference_path(name_or_spec: str | ScenarioSpec, *, seed: int | None = None,
 
 def _code_fingerprint() -> str:
     """The modules that turn a scenario into a path (see :func:`accelcal.core.cache.code_fingerprint`)."""
-    return code_fingerprint(Path(__file__).parent, *PATH_MODULES)
+    return code_fingerprint(*PATH_MODULES)
 
 
 def _build(spec: ScenarioSpec, seed: int, duration: float) -> ReferencePath:

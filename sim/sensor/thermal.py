@@ -8,7 +8,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from accelcal.core.errors import BadInput
-from accelcal.sim.sensor_spec import TempSensorSpec
+from accelcal.sim.sensor.spec import TempSensorSpec
 
 
 def warmup_profile(t: np.ndarray, start_c: float, end_c: float, tau_s: float) -> np.ndarray:
@@ -65,7 +65,7 @@ def read_temperature(spec: TempSensorSpec, offset_c: float, temp_true: np.ndarra
 
     1. first-order lag ``tau_s`` (:func:`lag_first_order`): a sensor beside the MEMS on the die
        follows it closely, one on the board lags it (lumped thermal mass, Newton's law of cooling);
-    2. + the unit's offset ``offset_c`` (:func:`accelcal.sim.sensor_unit.draw_temp_sensor`);
+    2. + the unit's offset ``offset_c`` (:func:`accelcal.sim.sensor.unit.draw_temp_sensor`);
     3. + white noise ``noise_c`` RMS per reading (``rng``; nothing drawn when it is 0);
     4. rounded to the register's LSB ``resolution_c`` (e.g. 1/256 degC for LSM6DSO's 256 LSB/degC,
        DS12140 Table 4), ``round`` quantization like the accelerometer's.

@@ -2,8 +2,8 @@
 
 A scenario names either a highway-env environment (``env_id``) and how its ego
 vehicle is driven, or a canonical manoeuvre (``manoeuvre``, built by
-:func:`accelcal.sim.manoeuvres.build`). Everything downstream trusts the spec; finding
-and reading the files is :mod:`accelcal.sim.scenario`.
+:func:`accelcal.sim.path.manoeuvres.build`). Everything downstream trusts the spec; finding
+and reading the files is :mod:`accelcal.sim.path.scenario`.
 
 File format (every key optional unless marked)::
 
@@ -14,7 +14,7 @@ File format (every key optional unless marked)::
     seed = 0                   # default seed
     rate_hz = 15               # highway-env simulation == policy frequency (>= 15)
     max_retries = 5            # an ego crash retries with seed + 1, at most this often
-    smoothing_s = 0.25         # time scale of the C2 smoothing spline (accelcal.sim.smoothing)
+    smoothing_s = 0.25         # time scale of the C2 smoothing spline (accelcal.sim.path.smoothing)
 
     [traffic]                  # highway-env only
     density = 1.5              # -> config "vehicles_density"
@@ -23,7 +23,7 @@ File format (every key optional unless marked)::
 
     [ego]                      # highway-env only
     policy = "idm"             # "idm" (self-driving IDM/MOBIL) | "script" | "continuous"
-    style = "normal"           # driver style: "calm" | "normal" | "aggressive" (accelcal.sim.ego.STYLES)
+    style = "normal"           # driver style: "calm" | "normal" | "aggressive" (accelcal.sim.path.ego.STYLES)
     target_speed = 28.0        # idm: desired speed, m/s
     politeness = 0.0           # idm: MOBIL politeness
     lane_change = true         # idm: MOBIL lane changes on/off
@@ -38,9 +38,9 @@ File format (every key optional unless marked)::
 
     [config]                   # highway-env config overrides, checked against the env's defaults
 
-    [params]                   # canonical manoeuvres: passed to accelcal.sim.manoeuvres.build
+    [params]                   # canonical manoeuvres: passed to accelcal.sim.path.manoeuvres.build
 
-    [road]                     # both kinds: the road surface (accelcal.sim.road); absent = flat and level
+    [road]                     # both kinds: the road surface (accelcal.sim.path.road); absent = flat and level
     grade = [[0.0, 0.0], [200.0, 0.04]]   # (distance m along the path, grade rise/run), |grade| <= 0.3;
                                # distances >= 0 strictly increasing; C2 smootherstep between rows,
                                # constant outside; one row = a constant grade
@@ -58,14 +58,14 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from accelcal.core.errors import BadInput, did_you_mean
-from accelcal.sim import manoeuvres
-from accelcal.sim.ego import DEFAULT_STYLE, STYLES
-from accelcal.sim.highway_adapter import VEHICLE_COUNT_KEYS, default_config, highway_env_ids
-from accelcal.sim.road import ISO8608, RoadSpec
+from accelcal.sim.path import manoeuvres
+from accelcal.sim.path.ego import DEFAULT_STYLE, STYLES
+from accelcal.sim.path.highway_adapter import VEHICLE_COUNT_KEYS, default_config, highway_env_ids
+from accelcal.sim.path.road import ISO8608, RoadSpec
 
 POLICIES = ("idm", "script", "continuous")
 META_ACTIONS = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
-#: Config keys accelcal.sim.highway_adapter.make_env owns (set from rate_hz / the ego policy).
+#: Config keys accelcal.sim.path.highway_adapter.make_env owns (set from rate_hz / the ego policy).
 RESERVED_CONFIG = ("simulation_frequency", "policy_frequency", "observation", "action",
                    "manual_control", "offscreen_rendering", "real_time_rendering", "render_agent")
 
@@ -353,7 +353,7 @@ def parse_scenario(data: dict, *, name: str, source: str, fingerprint: str = "")
 
 
 def parse_road(c: _Checker, table) -> RoadSpec:
-    """The ``[road]`` table (see the file format above) into a :class:`~accelcal.sim.road.RoadSpec`."""
+    """The ``[road]`` table (see the file format above) into a :class:`~accelcal.sim.path.road.RoadSpec`."""
     t = c.table("road", table)
     c.unknown(t, _ROAD, "road.")
     kw: dict[str, Any] = {}
@@ -387,7 +387,7 @@ def parse_road(c: _Checker, table) -> RoadSpec:
 
 
 def check_style(style, *, source: str | None = None, field: str = "--driver") -> str:
-    """A driver style name of :data:`accelcal.sim.ego.STYLES` (raises :class:`BadInput` naming ``field``)."""
+    """A driver style name of :data:`accelcal.sim.path.ego.STYLES` (raises :class:`BadInput` naming ``field``)."""
     if not isinstance(style, str) or style not in STYLES:
         raise BadInput(f"unknown driver style {style!r}{did_you_mean(style, STYLES)} (known: {', '.join(STYLES)})",
                        source=source, field=field)

@@ -1,14 +1,14 @@
 """Everything that reaches into highway-env: its registry, configs, class attributes and road loop.
 
 * :func:`default_config`, :func:`highway_env_ids`, :data:`VEHICLE_COUNT_KEYS`: what an
-  environment accepts, read without building one (:mod:`accelcal.sim.scenario_spec` checks
+  environment accepts, read without building one (:mod:`accelcal.sim.path.scenario_spec` checks
   scenario files against it);
 * :func:`make_env`: the environment of a scenario, one frame per simulation step
   (``simulation_frequency == policy_frequency == rate_hz``), an empty
   ``AttributesObservation`` (nothing computed) and nothing rendered;
 * :func:`pristine_classes`: highway-env's class attributes as at import, for each run;
 * :func:`speed_up`: an equivalent, faster neighbour search and right-of-way check;
-* :func:`road_lanes`: the lane polylines, in the world frame of :mod:`accelcal.sim.traffic`.
+* :func:`road_lanes`: the lane polylines, in the world frame of :mod:`accelcal.sim.path.traffic`.
 
 highway-env and gymnasium are imported inside the functions: the import costs 0.98 s and
 only highway-env scenarios need it (the canonical manoeuvres never load it).
@@ -72,7 +72,7 @@ def make_env(spec, seed: int):
                 break
     ego = spec.ego
     # idm / continuous: the env builds its usual ego with its own action type (and the
-    # route it plans); accelcal.sim.ego replaces it after reset.
+    # route it plans); accelcal.sim.path.ego replaces it after reset.
     if ego.policy == "script":
         act = {"type": "DiscreteMetaAction", "longitudinal": True, "lateral": True}
         if ego.target_speeds is not None:

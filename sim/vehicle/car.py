@@ -18,7 +18,7 @@ normal force); suspension slide joints
 torque_fl, torque_fr, torque_rl, torque_rr``; wheel geoms ``{fl,fr,rl,rr}_tyre`` (spheres) that touch
 nothing but their own road patch: mocap bodies ``road_{fl,fr,rl,rr}`` with plane geoms
 ``patch_{fl,fr,rl,rr}`` and explicit contact pairs ``contact_{fl,fr,rl,rr}`` (the truth stage moves
-each patch to the road surface under its wheel, :mod:`accelcal.sim.road`).
+each patch to the road surface under its wheel, :mod:`accelcal.sim.path.road`).
 """
 from __future__ import annotations
 
@@ -107,9 +107,12 @@ class Vehicle:
         return self.path.stem
 
     def meta(self) -> dict:
-        """The drive metadata ``vehicle`` entry: model name, parameters, lever arm."""
+        """The drive metadata ``vehicle`` entry: model name, parameters, lever arm, and the world's
+        gravity (m/s^2, the model's ``option/@gravity``): the local g a user knows from the place
+        of the recording, which a standstill check of |f| = g needs."""
         return {"model": self.name, "path": _display_path(self.path),
-                "lever_arm": list(self.config.lever_arm), "params": self.params.to_dict()}
+                "lever_arm": list(self.config.lever_arm), "params": self.params.to_dict(),
+                "gravity": float(-self.model.opt.gravity[2])}
 
 
 def resolve_model_path(model: str) -> Path:

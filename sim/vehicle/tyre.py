@@ -32,7 +32,7 @@ the direct form ``(-0, -b dmax)``), i.e. at a steady slip velocity v a friction 
 with ``R`` the rows' regulariser (``MjData.efc_R``): a damper. Setting ``b = C(F_z) R / |v_x|`` turns
 it into the brush tyre's ``C kappa``; ``F_z`` is the tyre's load over the last control period (its
 ``touch`` sensor, low-passed), and :class:`Schedule` writes ``b`` into the drive's model copy at
-every control update (50 Hz), ramped over the period (accelcal.sim.control). MuJoCo's elliptic cone
+every control update (50 Hz), ramped over the period (accelcal.sim.vehicle.control). MuJoCo's elliptic cone
 couples the rows, so the stiffness it realises is not exactly ``b / R``: measured (the force over
 the slip velocity of the rear-left tyre), 0.64 of it on the 0.6 g stop and 0.45 sideways on
 the skidpad. ``P_KY1 = 30`` (C / F_z = 25 per unit slip at the static 3.7 kN, the upper part of the

@@ -1,6 +1,6 @@
 """The road under a scenario: grade and banking profiles, ISO 8608 roughness, the analytic quarter car.
 
-A scenario's ``[road]`` table (:mod:`accelcal.sim.scenario_spec`) becomes a frozen :class:`RoadSpec`;
+A scenario's ``[road]`` table (:mod:`accelcal.sim.path.scenario_spec`) becomes a frozen :class:`RoadSpec`;
 :func:`realise` turns it into the :class:`RoadProfile` of one drive (the random roughness drawn from
 :func:`road_rng`, i.e. from the scenario name and seed only, never from the sensor unit).
 
@@ -49,7 +49,7 @@ N0 = 0.1
 #: ISO 8608's band of spatial frequency, cycles/m (wavelengths 91 m .. 0.35 m).
 N_MIN, N_MAX = 0.011, 2.83
 #: Tag of the road stream (an arbitrary 32-bit constant, "ROAD"; distinct from the tags of
-#: accelcal.sim.seeds and accelcal.sim.manoeuvres so that no two streams share entropy).
+#: accelcal.sim.seeds and accelcal.sim.path.manoeuvres so that no two streams share entropy).
 _ROAD_TAG = 0x524F4144
 #: Finest harmonic spacing of the roughness, as a fraction of N_MIN: a short road is generated on a longer
 #: FFT period so that the low-frequency end of the band (where Gd is largest) is finely resolved.
@@ -89,7 +89,7 @@ def road_rng(scenario: str, seed: int) -> np.random.Generator:
 # -- the spec -------------------------------------------------------------------
 @dataclass(frozen=True)
 class RoadSpec:
-    """A scenario's road (validated by :mod:`accelcal.sim.scenario_spec`): the default is flat and level."""
+    """A scenario's road (validated by :mod:`accelcal.sim.path.scenario_spec`): the default is flat and level."""
 
     #: (distance m, grade rise/run) rows, distance >= 0 strictly increasing.
     grade: tuple[tuple[float, float], ...] = ()

@@ -1,6 +1,7 @@
-"""Sensor specification: the schema of a sensor preset TOML, its units, loading and validation.
+"""Sensor specification: the schema of a sensor preset TOML and its units (reading and validating a file:
+:mod:`accelcal.sim.sensor.spec_file`).
 
-A spec is a preset name (``sim/sensors/NAME.toml``, found with :mod:`accelcal.core.resources`
+A spec is a preset name (``sim/sensor/presets/NAME.toml``, found with :mod:`accelcal.core.resources`
 like every shipped preset) or a path to a TOML file, plus dotted-key overrides. Every section is
 a frozen dataclass whose fields declare their kind, unit, constraint and meaning (:func:`_key`),
 so the dataclasses *are* the schema: ``accelcal sensors --schema`` lists every key.
@@ -13,7 +14,7 @@ Allan deviation at tau = 1 s. They differ by sqrt(2): N = D / sqrt(2).
 Units: specs use the unit named in each key (``offset_mg`` in mg, ``density_ug`` in ug/sqrt(Hz),
 ...); a value may also be a string with an explicit unit, e.g. ``density_ug = "0.0011 m/s^2/rtHz"``.
 1 g = 9.80665 m/s^2. Spreads named ``*_3sigma`` are the datasheet's +- limits read as 3 sigma
-(:func:`accelcal.sim.sensor_unit.draw_unit` draws ``N(mean, (spread/3)^2)``). The turn-on bias
+(:func:`accelcal.sim.sensor.unit.draw_unit` draws ``N(mean, (spread/3)^2)``). The turn-on bias
 is a 1-sigma run-to-run figure.
 
 The part's gyroscope is one more section, ``[gyro]`` (:class:`GyroSpec`: rates in dps, mdps or
@@ -23,21 +24,15 @@ lag of the reading in the drive's ``temp`` column; the die temperature is ``temp
 """
 from __future__ import annotations
 
-import difflib
 import math
-import re
-import tomllib
 from dataclasses import dataclass, field, fields
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from accelcal.core import resources
-from accelcal.core.errors import BadInput, did_you_mean
-
 G0 = 9.80665
+
+
 _DEG = math.pi / 180.0
+
 
 # -- units ---------------------------------------------------------------------------------------
 #: dimension -> {unit spelling: factor to SI}. A key's own unit must be one of its dimension's.
@@ -65,7 +60,6 @@ UNITS: dict[str, dict[str, float]] = {
     "tc_rate": {"rad/s/K": 1.0, "dps/K": _DEG, "dps/degC": _DEG, "mdps/K": _DEG * 1e-3, "mdps/degC": _DEG * 1e-3},
     "count": {"1": 1.0},
 }
-_UNIT_STRING = re.compile(r"^\s*([-+0-9.eE]+)\s*(\S.*?)\s*$")
 
 
 def _key(kind: str, default: Any, *, unit: str = "1", dim: str = "count", check: str | None = None,
@@ -76,6 +70,8 @@ def _key(kind: str, default: Any, *, unit: str = "1", dim: str = "count", check:
 
 
 V0 = (0.0, 0.0, 0.0)
+
+
 I3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
@@ -239,7 +235,7 @@ class GyroSpec:
 @dataclass(frozen=True)
 class TempSensorSpec:
     """The part's temperature sensor: what the drive's ``temp`` column reads, as opposed to the die
-    temperature ``temp_true`` that drives the tempcos (:func:`accelcal.sim.thermal.read_temperature`).
+    temperature ``temp_true`` that drives the tempcos (:func:`accelcal.sim.sensor.thermal.read_temperature`).
     The reading lags the die by a first-order time constant (a sensor on the die beside the MEMS
     hardly lags; a sensor on the board does), then carries a per-unit offset, white noise and the
     register's resolution. ``enabled = false``, or every magnitude at zero (the default, so a spec
@@ -265,7 +261,11 @@ SECTIONS: dict[str, type] = {
     "temperature": TemperatureSpec, "vibration": VibrationSpec, "gyro": GyroSpec,
     "temp_sensor": TempSensorSpec,
 }
+
+
 TOP_KEYS = ("name", "description", "part", "datasheet")
+
+
 CHOICES = {("noise", "convention"): ("one-sided", "two-sided"), ("quantization", "mode"): ("round", "error-feedback"),
            ("gyro", "noise_convention"): ("one-sided", "two-sided")}
 
@@ -316,234 +316,3 @@ def _jsonable(v):
     if isinstance(v, tuple):
         return [_jsonable(x) for x in v]
     return v
-
-
-# -- loading & validation ------------------------------------------------------------------------
-def _resolve(name_or_path: str) -> Path:
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
-        if not p.exists():
-            raise BadInput("sensor spec file does not exist", source=str(p))
-        return p
-    shipped = resources.presets("sensor")
-    if name_or_path not in shipped:
-        raise BadInput(f"unknown sensor preset {name_or_path!r}{did_you_mean(name_or_path, shipped)} "
-                       f"(presets: {', '.join(shipped)}; "
-                       "or give a path to a .toml file)", field="--sensor")
-    return shipped[name_or_path]
-
-
-def load_spec(name_or_path: str, overrides: dict[str, object] | None = None) -> SensorSpec:
-    """Load a preset name (``sim/sensors/NAME.toml``) or a TOML path, apply dotted-key overrides.
-
-    ``overrides`` such as ``{"noise.density_ug": 300.0, "vibration.enabled": True}`` are validated
-    exactly like the file. Raises :class:`BadInput` naming the file and the key on any problem.
-    """
-    path = _resolve(str(name_or_path))
-    where = str(path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"not valid TOML ({exc})", source=where) from None
-    for k, v in (overrides or {}).items():
-        parts = str(k).split(".")
-        if len(parts) == 1 and parts[0] in TOP_KEYS:
-            raw[parts[0]] = v
-            continue
-        if len(parts) != 2:
-            raise BadInput(f"override key must be SECTION.KEY (e.g. 'noise.density_ug'), got {k!r}",
-                           source=where, field=f"key {k!r}")
-        sec, key = parts
-        _check_known(sec, key, where)
-        raw.setdefault(sec, {})
-        if not isinstance(raw[sec], dict):
-            raise BadInput(f"[{sec}] must be a table", source=where, field=f"key {sec!r}")
-        raw[sec][key] = v
-    try:
-        return _build(raw, where)
-    except BadInput as exc:
-        hit = [k for k in (overrides or {}) if f"'{k}'" in str(exc)]
-        if not hit:
-            raise
-        # the file is fine; say that the offending value came from an override
-        err = BadInput(str(exc).replace(f"{where}: ", f"{where} (override {hit[0]}={overrides[hit[0]]!r}): ", 1))
-        err.source, err.field = exc.source, exc.field
-        raise err from None
-
-
-def _check_known(sec: str, key: str | None, where: str) -> None:
-    if sec not in SECTIONS:
-        hint = difflib.get_close_matches(sec, list(SECTIONS) + list(TOP_KEYS), n=1)
-        raise BadInput(f"unknown section{' (did you mean ' + repr(hint[0]) + '?)' if hint else ''}; "
-                       f"known: {', '.join(SECTIONS)}", source=where, field=f"key {sec!r}")
-    if key is None:
-        return
-    names = [f.name for f in fields(SECTIONS[sec])]
-    if key not in names:
-        hint = difflib.get_close_matches(key, names, n=1, cutoff=0.5)
-        raise BadInput(f"unknown key{' (did you mean ' + repr(sec + '.' + hint[0]) + '? check the unit suffix)' if hint else ''}; "
-                       f"[{sec}] has: {', '.join(names)}", source=where, field=f"key '{sec}.{key}'")
-
-
-def _build(raw: dict, where: str) -> SensorSpec:
-    top = {}
-    for k in TOP_KEYS:
-        v = raw.get(k, "")
-        if not isinstance(v, str):
-            raise BadInput(f"must be a string, got {v!r}", source=where, field=f"key {k!r}")
-        top[k] = v
-    for k, v in raw.items():
-        if k in TOP_KEYS:
-            continue
-        _check_known(k, None, where)  # an unknown top-level key or section
-        if not isinstance(v, dict):
-            raise BadInput("must be a [table]", source=where, field=f"key {k!r}")
-        for key in v:
-            _check_known(k, key, where)
-    secs = {}
-    for sec, cls in SECTIONS.items():
-        table = raw.get(sec, {})
-        vals = {}
-        for f in fields(cls):
-            full = f"{sec}.{f.name}"
-            vals[f.name] = _coerce(table[f.name], f, full, where) if f.name in table else f.default
-        secs[sec] = cls(**vals)
-    spec = SensorSpec(source=where, **top, **secs)
-    _cross_checks(spec, where)
-    return spec
-
-
-def _number(v, f, full: str, where: str) -> float:
-    md = f.metadata
-    if isinstance(v, bool):
-        raise BadInput(f"must be a number, got {v!r}", source=where, field=f"key '{full}'")
-    if isinstance(v, str):
-        m = _UNIT_STRING.match(v)
-        if not m:
-            raise BadInput(f"{v!r} is not 'NUMBER UNIT'", source=where, field=f"key '{full}'")
-        table = UNITS[md["dim"]]
-        unit = m.group(2)
-        if unit not in table:
-            raise BadInput(f"unknown unit {unit!r} in {v!r} (expected one of: {', '.join(table)})",
-                           source=where, field=f"key '{full}'")
-        try:
-            num = float(m.group(1))
-        except ValueError:
-            raise BadInput(f"{m.group(1)!r} is not a number", source=where, field=f"key '{full}'") from None
-        v = num * table[unit] / table[md["unit"]]
-    if not isinstance(v, (int, float)):
-        raise BadInput(f"must be a number, got {v!r}", source=where, field=f"key '{full}'")
-    v = float(v)
-    if not math.isfinite(v):
-        raise BadInput(f"must be finite, got {v!r}", source=where, field=f"key '{full}'")
-    chk = md["check"]
-    if chk == ">0" and not v > 0:
-        raise BadInput(f"must be > 0 {md['unit']}, got {v!r}", source=where, field=f"key '{full}'")
-    if chk == ">=0" and not v >= 0:
-        raise BadInput(f"must be >= 0 {md['unit']}, got {v!r}", source=where, field=f"key '{full}'")
-    return v
-
-
-def _coerce(v, f, full: str, where: str):
-    kind = f.metadata["kind"]
-    bad = lambda msg: BadInput(msg, source=where, field=f"key '{full}'")  # noqa: E731
-    if kind == "bool":
-        if not isinstance(v, bool):
-            raise bad(f"must be true or false, got {v!r}")
-        return v
-    if kind == "int":
-        if isinstance(v, bool) or not isinstance(v, int) and not (isinstance(v, float) and v.is_integer()):
-            raise bad(f"must be an integer, got {v!r}")
-        lo, hi = (int(x) for x in f.metadata["check"].split(".."))
-        if not lo <= int(v) <= hi:
-            raise bad(f"must be in {lo}..{hi}, got {v!r}")
-        return int(v)
-    if kind == "choice":
-        allowed = CHOICES[tuple(full.split("."))]
-        if v not in allowed:
-            raise bad(f"must be one of {', '.join(map(repr, allowed))}, got {v!r}")
-        return v
-    if kind == "float":
-        return _number(v, f, full, where)
-    if kind == "vec3":
-        if isinstance(v, (list, tuple)):
-            if len(v) != 3:
-                raise bad(f"must be a number or a list of 3 numbers [x, y, z], got {len(v)} values")
-            return tuple(_number(x, f, full, where) for x in v)
-        x = _number(v, f, full, where)
-        return (x, x, x)
-    if kind == "pair":
-        if not isinstance(v, (list, tuple)) or len(v) != 2:
-            raise bad(f"must be a list [low, high], got {v!r}")
-        lo, hi = (_number(x, f, full, where) for x in v)
-        if not lo < hi:
-            raise bad(f"low must be < high, got {v!r}")
-        return (lo, hi)
-    if kind == "floats":
-        if not isinstance(v, (list, tuple)):
-            raise bad(f"must be a list of numbers, got {v!r}")
-        return tuple(_number(x, f, full, where) for x in v)
-    if kind == "vec3s":
-        if not isinstance(v, (list, tuple)):
-            raise bad(f"must be a list of [x, y, z] lists, got {v!r}")
-        out = []
-        for row in v:
-            if not isinstance(row, (list, tuple)) or len(row) != 3:
-                raise bad(f"each entry must be [x, y, z], got {row!r}")
-            out.append(tuple(_number(x, f, full, where) for x in row))
-        return tuple(out)
-    if kind == "mat3":
-        if not isinstance(v, (list, tuple)) or len(v) != 3 or any(
-                not isinstance(r, (list, tuple)) or len(r) != 3 for r in v):
-            raise bad("must be a 3x3 matrix [[...], [...], [...]]")
-        m = tuple(tuple(_number(x, f, full, where) for x in r) for r in v)
-        arr = np.array(m)
-        if abs(np.linalg.det(arr)) < 1e-6 or np.linalg.cond(arr) > 1e6:
-            raise bad(f"matrix is singular (det {np.linalg.det(arr):.3g}); the axes must be independent")
-        return m
-    raise AssertionError(kind)  # schema error, not user input
-
-
-def _cross_checks(spec: SensorSpec, where: str) -> None:
-    if spec.filter.enabled and spec.filter.bandwidth_hz >= spec.output.odr_hz / 2:
-        raise BadInput(f"must be below odr/2 = {spec.output.odr_hz / 2:g} Hz, got {spec.filter.bandwidth_hz:g}",
-                       source=where, field="key 'filter.bandwidth_hz'")
-    fl = spec.flicker
-    if fl.tau_max_s <= fl.tau_min_s:
-        raise BadInput(f"must exceed flicker.tau_min_s ({fl.tau_min_s:g} s), got {fl.tau_max_s:g}",
-                       source=where, field="key 'flicker.tau_max_s'")
-    if fl.enabled and any(fl.b_ug) and fl.tau_min_s * spec.output.odr_hz < 2:
-        raise BadInput(f"must be >= 2 output samples ({2 / spec.output.odr_hz:g} s), got {fl.tau_min_s:g}",
-                       source=where, field="key 'flicker.tau_min_s'")
-    gm = spec.gauss_markov
-    if gm.enabled and any(gm.sigma_ug) and min(gm.tau_s) * spec.output.odr_hz < 1:
-        raise BadInput(f"must be >= one output sample ({1 / spec.output.odr_hz:g} s), got {min(gm.tau_s):g}",
-                       source=where, field="key 'gauss_markov.tau_s'")
-    q = spec.quantization
-    if q.enabled and q.lsb_mg * 1e-3 >= spec.output.range_g:
-        raise BadInput(f"LSB {q.lsb_mg:g} mg is not below the range {spec.output.range_g:g} g",
-                       source=where, field="key 'quantization.lsb_mg'")
-    g = spec.gyro
-    if g.flicker_tau_max_s <= g.flicker_tau_min_s:
-        raise BadInput(f"must exceed gyro.flicker_tau_min_s ({g.flicker_tau_min_s:g} s), got {g.flicker_tau_max_s:g}",
-                       source=where, field="key 'gyro.flicker_tau_max_s'")
-    if g.enabled and any(g.flicker_b_dph) and g.flicker_tau_min_s * spec.output.odr_hz < 2:
-        raise BadInput(f"must be >= 2 output samples ({2 / spec.output.odr_hz:g} s), got {g.flicker_tau_min_s:g}",
-                       source=where, field="key 'gyro.flicker_tau_min_s'")
-    if g.lsb_mdps * 1e-3 >= g.range_dps:
-        raise BadInput(f"LSB {g.lsb_mdps:g} mdps is not below the range {g.range_dps:g} dps",
-                       source=where, field="key 'gyro.lsb_mdps'")
-    v = spec.vibration
-    if len(v.orders) != len(v.order_amp_mg):
-        raise BadInput(f"has {len(v.order_amp_mg)} entries but vibration.orders has {len(v.orders)}",
-                       source=where, field="key 'vibration.order_amp_mg'")
-
-
-def list_presets() -> list[dict]:
-    """The shipped presets: ``[{"name", "description", "path", "part"}]`` sorted by name."""
-    out = []
-    for name, p in resources.presets("sensor").items():
-        spec = load_spec(str(p))
-        out.append({"name": name, "description": spec.description, "path": str(p), "part": spec.part})
-    return out
-

@@ -3,7 +3,7 @@
 Two modes (``compute_truth(ref, mode)``):
 
 ``kinematic``
-    The reference path is fitted with C2 cubic splines (:mod:`accelcal.sim.spline`) and resampled
+    The reference path is fitted with C2 cubic splines (:mod:`accelcal.sim.path.spline`) and resampled
     at the physics rate. The chassis free joint is *prescribed*: qpos = (x, y, h_cg,
     yaw quaternion), qvel = (world linear velocity, body angular velocity), qacc =
     their time derivatives, and MuJoCo's ``mj_inverse`` computes the sensors. The
@@ -24,7 +24,7 @@ Two modes (``compute_truth(ref, mode)``):
 ``dynamic``
     The full car (suspension, Ackermann steering, tyre contacts) is simulated with
     ``mj_step`` and follows the reference with the tracking controller of
-    :mod:`accelcal.sim.control`, updated at ``control_hz``; between updates its commands
+    :mod:`accelcal.sim.vehicle.control`, updated at ``control_hz``; between updates its commands
     ramp linearly (first-order hold, so no steps in the specific force at the update
     instants) while ``mujoco.rollout`` advances ``physics_hz / control_hz`` steps in C and
     records the sensors at every physics step (Python stays out of the 1 kHz loop). A pre-roll of
@@ -45,12 +45,12 @@ import numpy as np
 
 from accelcal.core.errors import BadInput
 from accelcal.core.vocab import TRUTH_MODES
-from accelcal.sim import control as _control
-from accelcal.sim import road as _road
-from accelcal.sim import spline as _spline
-from accelcal.sim import tyre as _tyre
-from accelcal.sim import vehicle as _vehicle
-from accelcal.sim.reference import ReferencePath
+from accelcal.sim.vehicle import control as _control
+from accelcal.sim.path import road as _road
+from accelcal.sim.path import spline as _spline
+from accelcal.sim.vehicle import tyre as _tyre
+from accelcal.sim.vehicle import car as _vehicle
+from accelcal.sim.path.reference import ReferencePath
 
 GRAVITY = 9.81
 BATCH = 500            # replay copies per mj_inverse call
@@ -97,7 +97,7 @@ class Truth:
     mode: str
     physics_hz: float
     extra: dict = field(default_factory=dict)
-    #: the road's statistics (:meth:`accelcal.sim.road.RoadProfile.stats`); empty on a flat road
+    #: the road's statistics (:meth:`accelcal.sim.path.road.RoadProfile.stats`); empty on a flat road
     surface: dict = field(default_factory=dict)
 
     ARRAYS = ("t", "f", "a_kin", "w", "pos", "quat", "v", "steer", "wheel_angle")
@@ -122,7 +122,7 @@ def compute_truth(ref: ReferencePath, mode: str = "kinematic", *, physics_hz: fl
     """Truth of a drive along ``ref`` (see the module docstring for the two modes).
 
     ``log`` (dynamic mode, diagnostics): a dict that receives the run's initial state and control
-    vectors (:func:`accelcal.sim.control.run`) and its model copy (``model``)."""
+    vectors (:func:`accelcal.sim.vehicle.control.run`) and its model copy (``model``)."""
     if mode not in TRUTH_MODES:
         raise BadInput(f"truth mode {mode!r} is not one of {', '.join(TRUTH_MODES)}", field="truth")
     if not isinstance(ref, ReferencePath):
@@ -146,7 +146,7 @@ ROAD_MARGIN = 10.0
 
 
 def _road_spec(ref: ReferencePath):
-    """The path's road (``meta["surface"]``, :mod:`accelcal.sim.road`), or None when flat."""
+    """The path's road (``meta["surface"]``, :mod:`accelcal.sim.path.road`), or None when flat."""
     meta = ref.meta if isinstance(ref.meta, dict) else {}
     d = meta.get("surface")
     if not d:
@@ -156,7 +156,7 @@ def _road_spec(ref: ReferencePath):
 
 
 def _realise_road(spec, ref: ReferencePath, s_min: float, s_max: float):
-    """One drive's road: its roughness drawn from the scenario name and seed (:func:`accelcal.sim.road.road_rng`)."""
+    """One drive's road: its roughness drawn from the scenario name and seed (:func:`accelcal.sim.path.road.road_rng`)."""
     meta = ref.meta if isinstance(ref.meta, dict) else {}
     rng = _road.road_rng(str(meta.get("scenario", "custom")), int(meta.get("seed", 0)))
     return _road.realise(spec, s_min - ROAD_MARGIN, s_max + ROAD_MARGIN, rng)

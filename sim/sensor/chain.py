@@ -36,8 +36,8 @@ kernel) and random vibration is synthesized at the ODR with its aliased, average
 approximation: the nonlinearity acts on the block average (the oversampled ADC's output), so
 rectification of vibration *within* one 1/ODR block is not modelled.
 
-The spec and its units are :mod:`accelcal.sim.sensor_spec`; the realized parameters of one unit
-(SI: m/s^2, 1, rad, s, K) are :class:`accelcal.sim.sensor_unit.SensorUnit`. :func:`oracle_correct`
+The spec and its units are :mod:`accelcal.sim.sensor.spec`; the realized parameters of one unit
+(SI: m/s^2, 1, rad, s, K) are :class:`accelcal.sim.sensor.unit.SensorUnit`. :func:`oracle_correct`
 inverts the deterministic terms of the same chain with the unit's true parameters, so it lives
 beside :func:`_forward`. :func:`simulate_gyro` is the part's gyroscope on the same chain (same
 output instants, noise generators, low-pass and register functions).
@@ -52,9 +52,9 @@ from scipy import signal
 
 from accelcal.core.errors import BadInput
 
-from accelcal.sim import noise
-from accelcal.sim.sensor_spec import G0, SensorSpec
-from accelcal.sim.sensor_unit import SensorUnit
+from accelcal.sim.sensor import noise
+from accelcal.sim.sensor.spec import G0, SensorSpec
+from accelcal.sim.sensor.unit import SensorUnit
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ the brake torque fades out below ``BRAKE_FADE`` rad/s of wheel speed so it never
 drives the wheel backwards; at rest (reference and car below 0.05 m/s) the wheels
 are held by a wheel-speed damping torque.
 
-The controller runs at ``control_hz`` (50 Hz by default, see accelcal.sim.truth); :func:`run`
+The controller runs at ``control_hz`` (50 Hz by default, see accelcal.sim.vehicle.truth); :func:`run`
 ramps its commands linearly between updates (a first-order hold, one update late) and advances
 the physics with ``mujoco.rollout`` (C code, a control vector per physics step, sensors
 recorded at every step), so Python never enters the 1 kHz loop. Holding the commands
@@ -38,8 +38,8 @@ import numpy as np
 from mujoco import rollout
 
 from accelcal.core.progress import progress
-from accelcal.sim import tyre as _tyre
-from accelcal.sim import vehicle as _vehicle
+from accelcal.sim.vehicle import tyre as _tyre
+from accelcal.sim.vehicle import car as _vehicle
 
 STEER_PREVIEW_S = 0.05
 BRAKE_FADE = 0.5        # rad/s
@@ -197,7 +197,7 @@ class Controller:
 
     def update(self, data, i: int, loads=None) -> None:
         """Commands for physics step ``i``; ``loads`` the tyres' mean normal forces (N) over the last
-        control period, which schedule the tyre slip stiffness (:mod:`accelcal.sim.tyre`)."""
+        control period, which schedule the tyre slip stiffness (:mod:`accelcal.sim.vehicle.tyre`)."""
         g = self.g
         qpos, qvel = data.qpos, data.qvel
         px, py = float(qpos[0]), float(qpos[1])
@@ -273,7 +273,7 @@ def run(model, data, ctl: Controller, n_ctrl: int, k: int, road=None, log: dict 
     """Run ``n_ctrl`` control periods of ``k`` physics steps; return sensordata at every step.
 
     ``road``: ``(mocap_pos (n_ctrl k, 4, 3), mocap_quat (n_ctrl k, 4, 4))``, the road patch under each
-    tyre at every physics step (:mod:`accelcal.sim.road`), passed to ``mujoco.rollout`` beside the
+    tyre at every physics step (:mod:`accelcal.sim.path.road`), passed to ``mujoco.rollout`` beside the
     controls; ``None`` leaves the patches where the model puts them (a level road at z = 0).
     ``model`` is written to (the tyres' friction damping): pass the drive's own copy. ``log`` (a dict)
     receives the initial state, every physics step's control vector and every period's tyre damping

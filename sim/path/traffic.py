@@ -1,9 +1,9 @@
 """Running highway-env: the ego's raw trajectory, the other traffic, the road, events.
 
-One highway-env frame is recorded per simulation step (:func:`accelcal.sim.highway_adapter.make_env`:
+One highway-env frame is recorded per simulation step (:func:`accelcal.sim.path.highway_adapter.make_env`:
 ``simulation_frequency == policy_frequency == rate_hz`` >= 15 Hz), so nothing between frames
-is lost. Who drives the ego is :mod:`accelcal.sim.ego`; a crash is the ego's ``crashed``
-flag, recorded as an event (:func:`accelcal.sim.smoothing.reference_from_traffic` retries
+is lost. Who drives the ego is :mod:`accelcal.sim.path.ego`; a crash is the ego's ``crashed``
+flag, recorded as an event (:func:`accelcal.sim.path.smoothing.reference_from_traffic` retries
 with the next seed).
 
 Frames: highway-env's y axis points down the screen; the world frame of accelcal
@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from accelcal.sim import highway_adapter
-from accelcal.sim.ego import STYLES, LaneKeeper, StyleEvents, take_over
+from accelcal.sim.path import highway_adapter
+from accelcal.sim.path.ego import STYLES, LaneKeeper, StyleEvents, take_over
 
 
 @dataclass

@@ -1,0 +1,163 @@
+"""The online protocol: a static map fitted on earlier power-ups, plus a causal estimate of the new
+power-up's offset on the road (issue 26).
+
+A drive is a power cycle. A map fitted on the training drives has removed their mean offset; the
+test drive's own turn-on bias is new, a draw of 1-sigma ``sigma_to sqrt(1 + 1/K)`` about it (K
+training power-ups; :func:`accelcal.calib.uncertainty.residual_sigma`), and no static map can know
+it. A car estimates it on the road, causally, from what it has. :func:`correct` runs such an
+estimator over the calibrated output of each test drive, row by row from the drive's start, and
+subtracts the estimate:
+
+* ``standstill`` -- zero-velocity updates at rest (:mod:`accelcal.calib.standstill`: z from
+  |f| = g, x and y from the specific force of a level car at rest; between stops the estimate is
+  held). Its prior is the map's: mean 0 on the calibrated axes (the map removed the training
+  offsets) with the turn-on sigma above; the axes the map does not calibrate are the raw output,
+  whose offset is unknown (:data:`RAW_PRIOR_SIGMA`), estimated too because |f| = g couples them.
+* ``kalman`` -- an encoder-aided extended Kalman filter with bias, speed, grade and bank states
+  (:mod:`accelcal.calib.bias_kalman`): the encoder's distance while driving, the gyro where the
+  part has one, the road's grade and bank as random walks in distance. It knows what it cannot
+  know: a constant x offset and a constant grade are one sum to the car's sensors, so on a steady
+  climb its x estimate stays near the prior with the prior's sigma. The geometry it needs (encoder
+  pulses per revolution and wheel radius, the sensor's lever arm, the encoder wheel's side) is what
+  a user measures on the car; a simulated drive records it (``meta["encoder"]``, ``meta["vehicle"]``),
+  a recording without it gets the defaults of :class:`accelcal.calib.bias_kalman.BiasKalmanConfig`.
+
+The band then carries the estimator's own sigma in place of the between-power-up spread:
+``var = var_static - sigma_between^2 + sigma_online^2`` per row (the static model's predictive
+variance, :mod:`accelcal.calib.uncertainty`, less the offset spread it assumed).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from accelcal.core.errors import BadInput, did_you_mean
+from accelcal.core.vocab import AXES
+
+from accelcal.calib import bias_kalman, standstill
+from accelcal.calib.signals import STANDARD_GRAVITY
+
+#: the online estimators by name (``calibrate --online``); ``none`` is the offline protocol
+METHODS = ("none", "standstill", "kalman")
+#: 1-sigma prior of an uncalibrated raw axis's offset, m/s^2: 0.5 m/s^2 = 51 mg, above the zero-g
+#: offset of every shipped preset (consumer 20 mg 3-sigma, sim/sensor/presets): wide, so the data decide
+RAW_PRIOR_SIGMA = 0.5
+
+
+def check_method(name: str) -> str:
+    """An online method's name, or BadInput naming ``--online``."""
+    if name not in METHODS:
+        raise BadInput(f"online estimator {name!r}{did_you_mean(name, METHODS)} is not one of {', '.join(METHODS)}",
+                       field="--online")
+    return name
+
+
+@dataclass(frozen=True)
+class OnlineResult:
+    """The corrected test outputs and what the estimator did."""
+
+    pred: np.ndarray          # (n, n_out) calibrated output less the online offset estimate
+    std: np.ndarray | None    # (n, n_out) predictive std with the estimator's sigma, or None
+    bias: np.ndarray          # (n, n_out) the offset estimate per row
+    sigma: np.ndarray         # (n, n_out) its 1-sigma
+    info: dict
+
+
+def per_axis(value, axes) -> np.ndarray:
+    """The turn-on sigma: one non-negative finite number per calibrated axis from a number or a sequence."""
+    v = np.atleast_1d(np.asarray(value, dtype=np.float64))
+    if v.shape == (1,):
+        v = np.repeat(v, len(axes))
+    if v.shape != (len(axes),) or not np.isfinite(v).all() or (v < 0).any():
+        raise BadInput(f"turn-on sigma {value!r} must be one number >= 0 or one per axis of {''.join(axes)!r}",
+                       field="turn_on_sigma")
+    return v
+
+
+def correct_model(method: str, model, pred, std, axes, test_parts, test_drives, new_offset, gravity: float):
+    """:func:`correct` for a fitted model of :func:`accelcal.calib.api.calibrate`: the prior is the new
+    power-up's offset spread ``new_offset`` (sigma_to sqrt(1 + 1/K) per axis), which the static band
+    assumed; the noise the model's within-drive validation scatter. Stamps ``model.info["online"]``."""
+    unc = model.info.get("uncertainty") or {}
+    res = correct(method, pred, std, axes, test_parts, test_drives, prior_sigma=new_offset,
+                  between_sigma=unc.get("between_drives"), noise_sigma=unc.get("within_std"), gravity=gravity)
+    model.info["online"] = res.info
+    return res
+
+
+def kalman_config(drive, gravity: float) -> bias_kalman.BiasKalmanConfig:
+    """The filter's geometry from what the drive's metadata says of the car (module docstring)."""
+    meta = getattr(drive, "meta", None) or {}
+    enc, veh = meta.get("encoder") or {}, meta.get("vehicle") or {}
+    # no vertical pseudo-measurement: it takes the crests and dips of a hilly road for offset
+    # (benchmarks/online.py, country-road consumer 0 -> 1, z: 0.0114 m/s^2 offline, 0.0603 with it)
+    kw: dict = {"gravity_m_s2": float(gravity), "use_vertical": False}
+    if "ppr" in enc and "radius" in enc:
+        kw.update(encoder_ppr=int(enc["ppr"]), wheel_radius_m=float(enc["radius"]))
+    if "lever_arm" in veh:
+        kw["lever_arm_m"] = tuple(float(v) for v in veh["lever_arm"])
+    if "rl_wheel_y" in (veh.get("params") or {}):
+        kw["wheel_y_m"] = float(veh["params"]["rl_wheel_y"])
+    return bias_kalman.BiasKalmanConfig(**kw)
+
+
+def correct(method: str, pred: np.ndarray, std: np.ndarray | None, axes, parts, drives, *, prior_sigma,
+            between_sigma=None, noise_sigma=None, gravity: float = STANDARD_GRAVITY) -> OnlineResult:
+    """Run ``method`` over each test part's calibrated output (module docstring).
+
+    ``pred`` / ``std``: the static model's output and predictive std on the test rows, the parts
+    (:class:`accelcal.calib.protocol.Part`) of ``drives`` stacked in order. ``prior_sigma``: the
+    new power-up's offset spread per calibrated axis (m/s^2, required: without the part's turn-on
+    repeatability nothing says how far to trust the map's offset). ``between_sigma``: the spread the
+    static band assumed (removed from it), ``noise_sigma``: the per-sample noise per calibrated axis
+    (the model's within-drive validation scatter), ``gravity``: local g, m/s^2.
+    """
+    check_method(method)
+    idx = [AXES.index(a) for a in axes]
+    prior = np.full(3, RAW_PRIOR_SIGMA)
+    prior[idx] = np.broadcast_to(np.asarray(prior_sigma, dtype=np.float64), (len(axes),))
+    noise = None
+    if noise_sigma is not None:
+        # the uncalibrated axes get the calibrated ones' mean: one part, one noise level to first order
+        nz = np.broadcast_to(np.asarray(noise_sigma, dtype=np.float64), (len(axes),))
+        noise = np.full(3, float(np.mean(nz)))
+        noise[idx] = nz
+    cfg = standstill.StandstillConfig(gravity=float(gravity))
+    bias, sigma, used = [], [], []
+    start = 0
+    for p in parts:
+        n = len(p.t)
+        d = drives[p.drive]
+        a3 = np.array(d.stack("a_raw")[p.rows], dtype=np.float64)
+        a3[:, idx] = pred[start:start + n]
+        counts = np.asarray(d["enc_counts"])[p.rows] if "enc_counts" in d else None
+        w = d.stack("w_raw")[p.rows] if all(f"w_raw_{a}" in d for a in AXES) else None
+        if method == "kalman":
+            if counts is None:
+                raise BadInput(f"the kalman estimator needs the wheel encoder's counts, and test drive "
+                               f"{p.drive} has no enc_counts column (try --online standstill)", field="--online")
+            est = bias_kalman.estimate(p.t, a3, enc_counts=counts, w=w, prior_bias=0.0, prior_bias_sigma=prior,
+                                       config=kalman_config(d, gravity))
+            b_est, s_est = est.bias, est.bias_sigma
+            used.append({"rows": n, "final_sigma": s_est[-1, idx].tolist() if n else None,
+                         "final_grade": float(est.grade[-1]) if n else None,
+                         "corr_bx_grade": float(est.corr_bx_grade[-1]) if n else None})
+        else:
+            est = standstill.estimate(a3, p.t, enc_counts=counts, w_raw=w, prior_mean=0.0, prior_sigma=prior,
+                                      noise_sigma=noise, config=cfg)
+            b_est, s_est = est.bias, est.sigma
+            used.append({"rows": n, "standstill_rows": int(est.standstill.sum()),
+                         "updates": int(est.updates[-1]) if n else 0,
+                         "final_sigma": s_est[-1, idx].tolist() if n else None})
+        bias.append(b_est[:, idx])
+        sigma.append(s_est[:, idx])
+        start += n
+    b = np.concatenate(bias) if bias else np.zeros((0, len(axes)))
+    s = np.concatenate(sigma) if sigma else np.zeros((0, len(axes)))
+    out_std = None
+    if std is not None:
+        between = np.zeros(len(axes)) if between_sigma is None else np.asarray(between_sigma, dtype=np.float64)
+        out_std = np.sqrt(np.maximum(std ** 2 - between ** 2, 0.0) + s ** 2)
+    info = {"method": method, "prior_sigma": prior[idx].tolist(), "gravity": float(gravity), "drives": used}
+    return OnlineResult(pred - b, out_std, b, s, info)

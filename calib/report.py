@@ -1,0 +1,138 @@
+"""What one ``calibrate`` call reports: :class:`CalibrationReport` (rows per trainer and axis,
+the trained models, the test signals), its table and headline, and the headline ratio
+:func:`floor_ratio` (``rmse / floor_filtered``; the keys of a row are described in
+:mod:`accelcal.calib.api`). :data:`Floor` is the type of the floor hook the evaluation layer
+injects (the simulated unit's true parameters, which the calibrator never sees).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from accelcal.calib.model import CalibrationModel
+from accelcal.calib.plots import plot_report
+
+#: ``floor(test_drives, rows, truth_columns, train=training_drives) -> {"floor_static": [...],
+#: "floor_filtered": [...], "floor_blind": [...] | None, ...} | None``: per truth column, the RMSE of
+#: what knowledge no calibrator has (the simulated unit's true parameters; for ``floor_blind``
+#: without the test drive's own turn-on bias) achieves against that truth on those rows; other keys
+#: go to ``info["floor"]``.
+Floor = Callable[..., "Mapping[str, Any] | None"]
+FLOOR_KEYS = ("floor_static", "floor_filtered")
+#: floors a hook may leave out (None): ``floor_blind`` needs training drives of the same unit
+OPTIONAL_FLOOR_KEYS = ("floor_blind",)
+
+
+@dataclass
+class CalibrationReport:
+    """Rows (one per trainer and axis), the trained models, and the test-set signals."""
+
+    rows: list[dict]
+    models: dict[str, CalibrationModel]
+    axes: tuple[str, ...]
+    reference: str
+    feature_spec: dict
+    test: dict = field(default_factory=dict)      # t, truth, raw, reference, predictions{trainer: (n, n_out)}
+    info: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The ``calibrate --json`` shape: ``{"results": [...], ...}``."""
+        return {"results": self.rows, "reference": self.reference, "axes": "".join(self.axes),
+                "features": self.feature_spec, "info": self.info}
+
+    def row(self, trainer: str, axis: str) -> dict:
+        for r in self.rows:
+            if r["trainer"] == trainer and r["axis"] == axis:
+                return r
+        raise KeyError((trainer, axis))
+
+    def headline(self) -> dict:
+        """Per trainer, the means over its EXCITED axes (rows with ``unexcited`` true left out):
+        ``{trainer: {"rmse_mean", "raw_rmse_mean", "rmse_over_floor_mean" (mean of rmse /
+        floor_filtered over the excited axes that have a floor; None without), "coverage_2sigma_mean"
+        (None without uncertainty), "out_of_envelope_pct", "axes" (the excited axes, a string),
+        "unexcited" (the left-out axes, a string)}}``; the means are None when no axis is excited."""
+        out: dict[str, dict] = {}
+        for name in dict.fromkeys(r["trainer"] for r in self.rows):
+            rows = [r for r in self.rows if r["trainer"] == name]
+            keep = [r for r in rows if not r.get("unexcited")]
+
+            def mean(vals):
+                vals = [float(v) for v in vals if v is not None]
+                return float(np.mean(vals)) if vals else None
+
+            out[name] = {"rmse_mean": mean(r["rmse"] for r in keep),
+                         "raw_rmse_mean": mean(r["raw_rmse"] for r in keep),
+                         "rmse_over_floor_mean": mean(floor_ratio(r) for r in keep),
+                         "coverage_2sigma_mean": mean(r.get("coverage_2sigma") for r in keep),
+                         "out_of_envelope_pct": rows[0].get("out_of_envelope_pct"),
+                         "axes": "".join(r["axis"] for r in keep),
+                         "unexcited": "".join(r["axis"] for r in rows if r.get("unexcited"))}
+        return out
+
+    def table(self) -> str:
+        """Plain-text comparison table: per trainer and axis the RMSE, the raw RMSE, both floors
+        and RMSE / floor_filtered, under a header naming the truth scored against; then the test
+        truth's RMS, the noise it is compared with, % of test rows out of the training envelope,
+        the mean predicted sigma and the +/- 2 sigma coverage; ``UNEXCITED`` ends the line of an
+        axis whose truth moves less than the noise."""
+        head = f"{'trainer':<8} {'axis':<4} {'rmse':>9} {'raw':>9} {'floor_st':>9} {'floor_fi':>9} " \
+               f"{'floor_bl':>9} {'rmse/ff':>8} {'reduct%':>8} {'max':>8} {'iters':>6} {'sec':>7} {'truth_rms':>9} " \
+               f"{'noise':>8} {'out_env%':>8} {'sigma':>8} {'cov2s':>6}  stop"
+        truth = f"scored against: {self.info.get('scored_against')} ({', '.join(self.info.get('truth_columns', []))})"
+        lines = [f"reference: {self.reference}   features: {self.feature_spec.get('name')}   "
+                 f"train/val/test rows: {self.info.get('n_train')}/{self.info.get('n_val')}/"
+                 f"{self.info.get('n_test')}  (m/s^2)", truth]
+        if self.info.get("truth_note"):
+            lines.append(f"note: {self.info['truth_note']}")
+        if any(r.get("unexcited") for r in self.rows):
+            lines.append("UNEXCITED: the test truth's RMS about its mean is below the noise (truth_rms < noise); "
+                         "such axes are left out of headline means")
+        if self.info.get("train_unexcited"):
+            lines.append(f"OFFSET ONLY on {self.info['train_unexcited']}: the TRAINING target did not move there, "
+                         "so only the offset is calibrated (train on a drive that excites it)")
+        if any(r.get("raw_beats_floor_blind") for r in self.rows):
+            lines.append("RAW<BLIND: the raw output beats floor_bl there: the unit's fixed offset is smaller than "
+                         "its turn-on change, and no calibration from the training power-ups can beat raw")
+        if any(r.get("floor_filtered") is not None for r in self.rows):
+            lines.append("floors: floor_st static (true parameters, sample by sample), floor_fi filtered "
+                         "(+ the best non-causal linear filter), floor_bl blind (floor_st with the training "
+                         "drives' turn-on bias: no online estimate); rmse/ff = rmse / floor_fi")
+        lines.append(head)
+
+        def f(v, w, p):
+            return f"{'-':>{w}}" if v is None else f"{v:>{w}.{p}f}"
+
+        def g(v, w):   # floors and ratios span decades (a floor near 0 where the truth is constant)
+            return f"{'-':>{w}}" if v is None else f"{v:>{w}.3g}"
+
+        for r in self.rows:
+            lines.append(f"{r['trainer']:<8} {r['axis']:<4} {f(r['rmse'], 9, 4)} {f(r['raw_rmse'], 9, 4)} "
+                         f"{g(r['floor_static'], 9)} {g(r['floor_filtered'], 9)} {g(r.get('floor_blind'), 9)} "
+                         f"{g(floor_ratio(r), 8)} "
+                         f"{f(r['reduction_pct'], 8, 1)} {f(r['max_error'], 8, 3)} "
+                         f"{r['iterations']:>6d} {r['seconds']:>7.2f} {g(r.get('truth_rms'), 9)} "
+                         f"{g(r.get('noise_rms'), 8)} {f(r.get('out_of_envelope_pct'), 8, 2)} "
+                         f"{g(r.get('sigma_mean'), 8)} {f(r.get('coverage_2sigma'), 6, 3)}  "
+                         f"{r.get('stop_reason') or ''}{'  UNEXCITED' if r.get('unexcited') else ''}"
+                         f"{'  OFFSET-ONLY' if r.get('train_unexcited') else ''}"
+                         f"{'  RAW<BLIND' if r.get('raw_beats_floor_blind') else ''}")
+        return "\n".join(lines)
+
+    def plot(self, path, *, max_points: int = 4000) -> None:
+        plot_report(self, path, max_points=max_points)
+
+
+#: Below this (m/s^2, 0.1 ug) a floor measures no error but a truth that does not move on the test
+#: rows (z on a flat road under kinematic truth, y when cruising straight: spread 1e-8 m/s^2), which
+#: the floor's constant term fits; the white noise of the quietest preset alone is ~3e-3 per sample.
+NEGLIGIBLE = 1e-6
+
+
+def floor_ratio(row: Mapping) -> float | None:
+    """The headline ratio ``rmse / floor_filtered`` of a row; None without a floor above
+    :data:`NEGLIGIBLE`."""
+    ff, rmse = row.get("floor_filtered"), row.get("rmse")
+    return None if ff is None or rmse is None or not ff > NEGLIGIBLE else float(rmse) / float(ff)

@@ -1,0 +1,1 @@
+"""Accelerometer presets, one TOML file each, shipped as package data (``accelcal.sim.sensor.presets``)."""

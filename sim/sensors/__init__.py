@@ -1,1 +1,0 @@
-"""Accelerometer presets, one TOML file each, shipped as package data (``accelcal.sim.sensors``)."""
