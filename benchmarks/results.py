@@ -162,6 +162,7 @@ def main(argv=None) -> int:
     mode.add_argument("--write", action="store_true", help="measure, store the values, write RESULTS.md")
     mode.add_argument("--check", action="store_true", help="measure and compare with the committed RESULTS.md")
     mode.add_argument("--render", action="store_true", help="rebuild RESULTS.md from the stored values (no measuring)")
+    ap.add_argument("--keep", metavar="DIR", default=None, help="also write each command's own JSON into DIR")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     template = TEMPLATE.read_text()
@@ -174,6 +175,10 @@ def main(argv=None) -> int:
     else:
         t0 = time.perf_counter()
         src = measure(log)
+        if args.keep:
+            Path(args.keep).mkdir(parents=True, exist_ok=True)
+            for name, data in src.items():
+                (Path(args.keep) / f"{name}.json").write_text(json.dumps(data))
         values = {k: resolve(src, k) for k, _ in keys}
         if args.write:
             VALUES.write_text(json.dumps(values, indent=1, sort_keys=True) + "\n")

@@ -215,7 +215,7 @@ def test_a_presets_own_cell_is_labelled_with_its_value_and_sorted_among_the_swep
     run_sweep(spec, tmp_path / "s", backend="inline", log=None)
     meta = json.loads((tmp_path / "s" / "sweep.json").read_text())
     _, rows = table(meta, read_records(tmp_path / "s" / "results.jsonl"))
-    # automotive's configured density is 80 ug/rtHz (sim/sensors/automotive.toml): between 50 and 150
+    # automotive's configured density is 80 ug/rtHz (sim/sensor/presets/automotive.toml): between 50 and 150
     assert [r["sensor"] for r in rows] == ["automotive[noise.density_ug=50]", "automotive[noise.density_ug=80 (preset)]",
                                            "automotive[noise.density_ug=150]", "automotive[noise.density_ug=300]"]
     assert key_label("noise.density_ug") == "white-noise density per axis [ug/rtHz] (noise.density_ug)"

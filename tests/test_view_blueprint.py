@@ -143,7 +143,7 @@ def test_sweep_cells_are_named_and_ordered_by_their_parameters(tmp_path):
     cells = [_cell(0, {}), _cell(1, {"noise.density_ug": 150.0}), _cell(2, {"noise.density_ug": 300.0}),
              _cell(3, {"noise.density_ug": 50.0})]
     presets = preset_values(cells)
-    assert presets == {"automotive": {"noise.density_ug": 80.0}}  # the preset's own value (sim/sensors)
+    assert presets == {"automotive": {"noise.density_ug": 80.0}}  # the preset's own value (sim/sensor/presets)
     ordered, worst = order_cells(cells, cells[2], presets)
     assert [cell_name(c, presets) for c in ordered] == [
         "slalom, automotive, noise.density_ug=50, seed 0, lm, same",

@@ -8,12 +8,12 @@ import tomllib
 from accelcal.core.errors import BadInput
 
 HELP = "list sensor presets or show one in full"
-DESCRIPTION = ("List the accelerometer presets in sim/sensors/ (ideal, consumer, automotive, tactical, paper), "
+DESCRIPTION = ("List the accelerometer presets in sim/sensor/presets/ (ideal, consumer, automotive, tactical, paper), "
                "or print one spec in full with --show NAME (a preset name or a path to a .toml file). "
                "--set KEY=VALUE applies dotted-key overrides (e.g. noise.density_ug=300) and validates them. "
                "--si prints the spec in SI units (m/s^2, rad, 1/K, ...; 1 g = 9.80665 m/s^2), as MATLAB's "
                "accelparams takes it, each value with its unit and the preset's own value beside it.")
-#: preset unit -> (SI unit, factor to SI); g0 = 9.80665 m/s^2 (sim/sensor_spec.G0, ISO 80000-3).
+#: preset unit -> (SI unit, factor to SI); g0 = 9.80665 m/s^2 (accelcal.sim.sensor.spec.G0, ISO 80000-3).
 #: Units not listed (Hz, s, 1, degC) are SI already or kept (temperature in degC, as accelparams).
 G0 = 9.80665
 SI_UNITS = {
@@ -22,7 +22,7 @@ SI_UNITS = {
     "ppm": ("1", 1e-6), "%": ("1", 1e-2), "deg": ("rad", math.pi / 180.0),
     "mg/K": ("m/s^2/K", 1e-3 * G0), "ppm/K": ("1/K", 1e-6), "g^2/Hz": ("(m/s^2)^2/Hz", G0 ** 2),
     "rpm": ("Hz", 1.0 / 60.0),
-    # the gyroscope's rates (sim/sensor_spec.py [gyro]); SI: rad/s
+    # the gyroscope's rates (sim/sensor/spec.py [gyro]); SI: rad/s
     "dps": ("rad/s", math.pi / 180.0), "mdps": ("rad/s", math.pi / 180e3), "deg/h": ("rad/s", math.pi / 180.0 / 3600.0),
     "mdps/rtHz": ("rad/s/rtHz", math.pi / 180e3), "mdps/rts": ("rad/s/rts", math.pi / 180e3),
     "dps/K": ("rad/s/K", math.pi / 180.0), "dps/g": ("rad/s/(m/s^2)", math.pi / 180.0 / G0),

@@ -45,7 +45,7 @@ ABOVE = (1.0, 2.0, 3.0)                            # m/s^2 of |a_kin|: time spen
 #: |slip| below which the encoder wheel counts as rolling freely, and above which as slipping
 #: (dimensionless; the classes issue 17 asks for). With slip s the wheel's speed omega r is
 #: v (1 + s), so 1 % slip is a 1 % scale error of the encoder reference -- as large as the consumer
-#: accelerometer's own scale tolerance (sim/sensors/consumer.toml); the gap to 0.5 % keeps the
+#: accelerometer's own scale tolerance (sim/sensor/presets/consumer.toml); the gap to 0.5 % keeps the
 #: two classes apart.
 SLIP_FREE, SLIP_HIGH = 0.005, 0.01
 #: the scalar entries of meta["surface"]["stats"] the report carries (the rest stays in the file)

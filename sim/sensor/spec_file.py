@@ -40,7 +40,7 @@ def _resolve(name_or_path: str) -> Path:
 
 
 def load_spec(name_or_path: str, overrides: dict[str, object] | None = None) -> SensorSpec:
-    """Load a preset name (``sim/sensors/NAME.toml``) or a TOML path, apply dotted-key overrides.
+    """Load a preset name (``sim/sensor/presets/NAME.toml``) or a TOML path, apply dotted-key overrides.
 
     ``overrides`` such as ``{"noise.density_ug": 300.0, "vibration.enabled": True}`` are validated
     exactly like the file. Raises :class:`BadInput` naming the file and the key on any problem.
