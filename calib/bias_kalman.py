@@ -90,7 +90,7 @@ import numpy as np
 
 from accelcal.core.errors import BadInput
 
-from accelcal.calib.signals import STANDARD_GRAVITY, column, per_axis, time_column
+from accelcal.calib.signals import STANDARD_GRAVITY, inputs, per_axis
 
 #: state indices
 D, V, BX, BY, BZ, TH, PH = range(7)
@@ -180,14 +180,9 @@ class KalmanEstimate:
 
 
 def _validate(t, a, enc_counts, w):
-    t = time_column(t)
-    n = len(t)
-    a = column("a", a, (n, 3))
     if enc_counts is None:
         raise BadInput("is required: the filter's speed reference is the wheel encoder", field="enc_counts")
-    counts = column("enc_counts", enc_counts, (n,))
-    w = None if w is None else column("w", w, (n, 3))
-    return t, a, counts, w
+    return inputs(t, a, enc_counts, w)
 
 
 def _update(x: np.ndarray, p: np.ndarray, h: np.ndarray, resid: float, r: float, eye: np.ndarray) -> None:

@@ -51,3 +51,13 @@ def time_column(t) -> np.ndarray:
         i = int(np.argmax(dt <= 0))
         raise BadInput(f"is not strictly increasing at row {i + 1} ({t[i]!r} -> {t[i + 1]!r})", field="t")
     return t
+
+
+def inputs(t, a, enc_counts, w, *, a_name: str = "a", w_name: str = "w"):
+    """``(t, a, counts, w)`` of an online estimator, each checked: the time base
+    (:func:`time_column`), the accelerometer (n, 3), the encoder counts (n,) and the gyro (n, 3),
+    the last two None when not given; ``a_name`` / ``w_name`` are the fields a BadInput names."""
+    t = time_column(t)
+    n = len(t)
+    return (t, column(a_name, a, (n, 3)), None if enc_counts is None else column("enc_counts", enc_counts, (n,)),
+            None if w is None else column(w_name, w, (n, 3)))

@@ -100,7 +100,7 @@ import numpy as np
 
 from accelcal.core.errors import BadInput
 
-from accelcal.calib.signals import STANDARD_GRAVITY, column, per_axis, time_column
+from accelcal.calib.signals import STANDARD_GRAVITY, inputs, per_axis
 
 #: Relative tolerance of the window and guard edges: a uniform grid's float times (k / fs) must not
 #: decide by rounding whether the row exactly ``window_s`` back is inside the window.
@@ -166,11 +166,7 @@ class StandstillEstimate:
 
 
 def _validate(a_raw, t, enc_counts, w_raw):
-    t = time_column(t)
-    n = len(t)
-    a = column("a_raw", a_raw, (n, 3))
-    counts = None if enc_counts is None else column("enc_counts", enc_counts, (n,))
-    w = None if w_raw is None else column("w_raw", w_raw, (n, 3))
+    t, a, counts, w = inputs(t, a_raw, enc_counts, w_raw, a_name="a_raw", w_name="w_raw")
     return a, t, counts, w
 
 
