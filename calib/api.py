@@ -223,8 +223,8 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
                                   between_prior=None if new_offset is None else new_offset ** 2)
         pred, std, env = _test_outputs(model, blocks)
         if online != "none" and model.kind != "none":
-            res = _online.correct_model(online, model, pred, std, axes, blocks.test_parts, blocks.test_drives,
-                                        new_offset, gravity)
+            spans = [(blocks.test_drives[p.drive], p.rows) for p in blocks.test_parts]
+            res = _online.correct_model(online, model, pred, std, spans, gravity, new_offset)
             pred, std = res.pred, res.std
         predictions[t.name] = pred
         model.info["truth"] = {"timing": columns.timing, "target": list(columns.target),
@@ -463,12 +463,20 @@ def _floors(floor: Floor, blocks: _Blocks, columns: Columns, train) -> dict | No
     return out
 
 
-def apply(model: CalibrationModel, drive) -> dict[str, np.ndarray]:
+def apply(model: CalibrationModel, drive, online: str = "none", gravity: float = STANDARD_GRAVITY) -> dict[str, np.ndarray]:
     """Run ``model`` on ``drive``: columns ``t``, ``a_cal_<axis>`` and, for a model with uncertainty,
     ``a_cal_<axis>_std`` (the per-sample predictive std, :mod:`accelcal.calib.uncertainty`) (for
-    ``accelcal apply``)."""
+    ``accelcal apply``). With ``online`` (:mod:`accelcal.calib.online`) the output is corrected by the
+    causal estimate of the drive's power-up offset, which ``bias_est_<axis>`` and
+    ``bias_est_<axis>_std`` hold per row."""
     y, std = model.predict_with_std(drive)
+    if _online.check_method(online) != "none":
+        res = _online.correct_model(online, model, y, std, [(drive, slice(None))], gravity)
+        y, std = res.pred, res.std
     out = {"t": np.asarray(drive["t"], dtype=np.float64)}
+    if online != "none":
+        for k, a in enumerate(model.axes):
+            out[f"bias_est_{a}"], out[f"bias_est_{a}_std"] = res.bias[:, k], res.sigma[:, k]
     for k, a in enumerate(model.axes):
         out[f"a_cal_{a}"] = y[:, k]
     if std is not None:

@@ -75,13 +75,20 @@ def per_axis(value, axes) -> np.ndarray:
     return v
 
 
-def correct_model(method: str, model, pred, std, axes, test_parts, test_drives, new_offset, gravity: float):
-    """:func:`correct` for a fitted model of :func:`accelcal.calib.api.calibrate`: the prior is the new
-    power-up's offset spread ``new_offset`` (sigma_to sqrt(1 + 1/K) per axis), which the static band
-    assumed; the noise the model's within-drive validation scatter. Stamps ``model.info["online"]``."""
+def correct_model(method: str, model, pred, std, spans, gravity: float, new_offset=None):
+    """:func:`correct` for a fitted model (:class:`accelcal.calib.model.CalibrationModel`): the prior is
+    the new power-up's offset spread (sigma_to sqrt(1 + 1/K) per axis: ``new_offset``, else the one
+    its band assumed, stored with it), the noise its within-drive validation scatter. Stamps
+    ``model.info["online"]``; BadInput naming ``--online`` for a model without that state (one
+    fitted without the turn-on prior, or without uncertainty)."""
     unc = model.info.get("uncertainty") or {}
-    res = correct(method, pred, std, axes, test_parts, test_drives, prior_sigma=new_offset,
-                  between_sigma=unc.get("between_drives"), noise_sigma=unc.get("within_std"), gravity=gravity)
+    prior = new_offset if new_offset is not None else (unc.get("between_drives") if unc.get("between_from")
+                                                       == "datasheet turn-on" else None)
+    if prior is None or std is None:
+        raise BadInput(f"model of trainer {model.trainer!r} carries no turn-on prior for the online estimator "
+                       "(calibrate it with --turn-on-sigma and its uncertainty)", field="--online")
+    res = correct(method, pred, std, model.axes, spans, prior_sigma=prior, between_sigma=unc.get("between_drives"),
+                  noise_sigma=unc.get("within_std"), gravity=gravity)
     model.info["online"] = res.info
     return res
 
@@ -102,12 +109,12 @@ def kalman_config(drive, gravity: float) -> bias_kalman.BiasKalmanConfig:
     return bias_kalman.BiasKalmanConfig(**kw)
 
 
-def correct(method: str, pred: np.ndarray, std: np.ndarray | None, axes, parts, drives, *, prior_sigma,
+def correct(method: str, pred: np.ndarray, std: np.ndarray | None, axes, spans, *, prior_sigma,
             between_sigma=None, noise_sigma=None, gravity: float = STANDARD_GRAVITY) -> OnlineResult:
     """Run ``method`` over each test part's calibrated output (module docstring).
 
-    ``pred`` / ``std``: the static model's output and predictive std on the test rows, the parts
-    (:class:`accelcal.calib.protocol.Part`) of ``drives`` stacked in order. ``prior_sigma``: the
+    ``pred`` / ``std``: the static model's output and predictive std on the test rows, the
+    ``spans`` ``[(drive, rows slice), ...]`` stacked in order (each estimated from its first row on). ``prior_sigma``: the
     new power-up's offset spread per calibrated axis (m/s^2, required: without the part's turn-on
     repeatability nothing says how far to trust the map's offset). ``between_sigma``: the spread the
     static band assumed (removed from it), ``noise_sigma``: the per-sample noise per calibrated axis
@@ -126,25 +133,25 @@ def correct(method: str, pred: np.ndarray, std: np.ndarray | None, axes, parts, 
     cfg = standstill.StandstillConfig(gravity=float(gravity))
     bias, sigma, used = [], [], []
     start = 0
-    for p in parts:
-        n = len(p.t)
-        d = drives[p.drive]
-        a3 = np.array(d.stack("a_raw")[p.rows], dtype=np.float64)
+    for i, (d, rows) in enumerate(spans):
+        t = np.asarray(d["t"], dtype=np.float64)[rows]
+        n = len(t)
+        a3 = np.array(d.stack("a_raw")[rows], dtype=np.float64)
         a3[:, idx] = pred[start:start + n]
-        counts = np.asarray(d["enc_counts"])[p.rows] if "enc_counts" in d else None
-        w = d.stack("w_raw")[p.rows] if all(f"w_raw_{a}" in d for a in AXES) else None
+        counts = np.asarray(d["enc_counts"])[rows] if "enc_counts" in d else None
+        w = d.stack("w_raw")[rows] if all(f"w_raw_{a}" in d for a in AXES) else None
         if method == "kalman":
             if counts is None:
-                raise BadInput(f"the kalman estimator needs the wheel encoder's counts, and test drive "
-                               f"{p.drive} has no enc_counts column (try --online standstill)", field="--online")
-            est = bias_kalman.estimate(p.t, a3, enc_counts=counts, w=w, prior_bias=0.0, prior_bias_sigma=prior,
+                raise BadInput(f"the kalman estimator needs the wheel encoder's counts, and drive {i} has no "
+                               "enc_counts column (try --online standstill)", field="--online")
+            est = bias_kalman.estimate(t, a3, enc_counts=counts, w=w, prior_bias=0.0, prior_bias_sigma=prior,
                                        config=kalman_config(d, gravity))
             b_est, s_est = est.bias, est.bias_sigma
             used.append({"rows": n, "final_sigma": s_est[-1, idx].tolist() if n else None,
                          "final_grade": float(est.grade[-1]) if n else None,
                          "corr_bx_grade": float(est.corr_bx_grade[-1]) if n else None})
         else:
-            est = standstill.estimate(a3, p.t, enc_counts=counts, w_raw=w, prior_mean=0.0, prior_sigma=prior,
+            est = standstill.estimate(a3, t, enc_counts=counts, w_raw=w, prior_mean=0.0, prior_sigma=prior,
                                       noise_sigma=noise, config=cfg)
             b_est, s_est = est.bias, est.sigma
             used.append({"rows": n, "standstill_rows": int(est.standstill.sum()),

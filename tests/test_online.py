@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 from accelcal.calib.api import calibrate
@@ -102,3 +103,29 @@ def test_the_cli_reads_the_datasheet_prior_and_the_worlds_gravity(pair, tmp_path
     assert res["info"]["turn_on_sigma"] == pytest.approx([mg[0] * 9.80665e-3])
     assert res["results"][0]["online"] == "standstill"
     assert res["results"][0]["rmse"] == pytest.approx(_run(pair, "standstill").row("linear", "x")["rmse"], rel=1e-12)
+
+
+def test_apply_online_writes_the_estimate_and_refuses_a_model_without_its_prior(pair, tmp_path, capsys):
+    train, test = pair
+    p_train, p_test = train.save(tmp_path / "a.parquet"), test.save(tmp_path / "b.parquet")
+    with_prior, without = tmp_path / "m.npz", tmp_path / "m0.npz"
+    assert main(["calibrate", str(p_train), "--trainer", "linear", "--save", str(with_prior), "--quiet"]) == 0
+    assert main(["calibrate", str(p_train), "--trainer", "linear", "--turn-on-sigma", "none", "--save", str(without),
+                 "--quiet"]) == 0
+    capsys.readouterr()
+    out = tmp_path / "applied.parquet"
+    assert main(["apply", str(with_prior), str(p_test), "--out", str(out), "--online", "standstill", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    applied = pq.read_table(out).to_pydict()   # an applied file is a table, not a drive (no drive metadata)
+    est = np.asarray(applied["bias_est_x"])
+    assert res["online"] == "standstill" and np.isfinite(est).all() and np.isfinite(applied["bias_est_x_std"]).all()
+    # the estimate moves off its prior mean (0) only once the car has stood still, and is causal
+    assert est[0] == 0.0 and abs(est[-1]) > 1e-4
+    offline = tmp_path / "offline.parquet"
+    assert main(["apply", str(with_prior), str(p_test), "--out", str(offline), "--json"]) == 0
+    res_off = json.loads(capsys.readouterr().out)
+    assert res["rmse"]["x"] < 0.5 * res_off["rmse"]["x"]
+    bad = tmp_path / "bad.parquet"
+    rc = main(["apply", str(without), str(p_test), "--out", str(bad), "--online", "standstill", "--json"])
+    o, err = capsys.readouterr()
+    assert rc == 2 and "--online" in err and json.loads(o)["error"]["field"] == "--online" and not bad.exists()

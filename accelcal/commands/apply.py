@@ -10,6 +10,10 @@ import numpy as np
 from accelcal.core.atomic import atomic_path
 from accelcal.core.errors import BadInput
 
+from accelcal.calib.online import METHODS as ONLINE_METHODS
+from accelcal.calib.online import check_method
+from accelcal.commands.calibrate import parse_gravity
+
 HELP = "run a saved calibration model on a drive or recording"
 DESCRIPTION = (
     "Load a model saved by `accelcal calibrate --save` (no pickled code is executed) and run it on a "
@@ -29,6 +33,12 @@ def add_arguments(p):
     p.add_argument("--map", default=None, metavar="COL=SRC,...", help="column mapping for imported recordings")
     p.add_argument("--features", default=None, help="fail unless the model uses this feature set")
     p.add_argument("--axes", default=None, help="fail unless the model calibrates these axes")
+    p.add_argument("--online", default="none", metavar="|".join(ONLINE_METHODS),
+                   help="correct the output by a causal online estimate of this power-up's offset (see "
+                        "`accelcal calibrate --help`); writes bias_est_<axis> and bias_est_<axis>_std. Needs a "
+                        "model calibrated with the turn-on prior (--turn-on-sigma)")
+    p.add_argument("--gravity", default="auto", metavar="auto|G",
+                   help="local g in m/s^2 for --online (auto: the drive's metadata, else 9.80665)")
 
 
 def run(args):
@@ -44,8 +54,11 @@ def run(args):
     out = Path(args.out)
     if out.suffix.lower() not in (".parquet", ".csv"):
         raise BadInput(f"output extension {out.suffix!r} is not .parquet or .csv", field="--out")
+    check_method(args.online)
     drive = load_drive(args.data, args.map)
-    cols = apply(model, drive)       # checks columns and the sample rate: nothing is written before
+    gravity = parse_gravity(args.gravity, [drive])
+    # checks columns, the sample rate and the online state: nothing is written before
+    cols = apply(model, drive, online=args.online, gravity=gravity)
     env = model.envelope(drive)
     for a in model.axes:
         if f"a_raw_{a}" in drive:
@@ -54,7 +67,7 @@ def run(args):
     result = {"model": str(args.model), "trainer": model.trainer, "data": str(args.data), "out": str(out),
               "rows": int(len(cols["t"])), "axes": "".join(model.axes), "columns": list(cols),
               "out_of_envelope_pct": None if env is None else env["pct"],
-              "out_of_envelope_inputs": None if env is None else env["inputs"]}
+              "out_of_envelope_inputs": None if env is None else env["inputs"], "online": args.online}
     if env is not None and env["pct"] > 0:
         worst = ", ".join(f"{c} {v:.2f} %" for c, v in sorted(env["inputs"].items(), key=lambda kv: -kv[1]))
         print(f"warning: {env['pct']:.2f} % of the rows of {args.data} have a network input outside the model's "
