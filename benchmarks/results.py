@@ -120,6 +120,22 @@ def _online_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _demo_online(demo: dict) -> str:
+    """One sentence on the demo's online table against its offline one."""
+    on = demo.get("online") or {}
+    rest = [d.get("standstill_rows") or 0 for d in on.get("estimator") or []]
+    off = {(r["trainer"], r["axis"]): r["rmse"] for r in demo["results"]}
+    moved = max((abs(r["rmse"] - off[(r["trainer"], r["axis"])]) for r in on.get("results") or []), default=0.0)
+    if not on:
+        return "none was run."
+    if not any(rest):
+        return (f"its test drives never stand still ({sum(rest)} standstill rows over {len(rest)} repeats), so it "
+                f"equals the offline table (largest RMSE change {moved:.1e} m/s^2): the demo's test scenario shows the "
+                "static map alone, and `benchmarks/online.py` below shows what a stop buys.")
+    return (f"{sum(rest)} standstill rows over {len(rest)} repeats; the largest RMSE change against the offline "
+            f"table is {moved:.4f} m/s^2.")
+
+
 def _derived(src: dict) -> dict:
     demo = src["demo"]["results"]
     cal = [r for r in demo if r["trainer"] in ("lm", "gn", "gd", "adam", "linear", "fir") and not r["unexcited"]]
@@ -130,6 +146,7 @@ def _derived(src: dict) -> dict:
             "generalize_pairs": len(src["generalize"]["pairs"]),
             "online_table": _online_table(src["online"]["rows"]),
             "online_seeds": len(src["online"]["seeds"]),
+            "demo_online_sentence": _demo_online(src["demo"]),
             "generalize_raw_beats_blind": "; ".join(src["generalize"]["raw_beats_blind_floor"]) or "none",
             "roads": src["roads"]}
 

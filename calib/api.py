@@ -225,7 +225,7 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
         if online != "none" and model.kind != "none":
             spans = [(blocks.test_drives[p.drive], p.rows) for p in blocks.test_parts]
             res = _online.correct_model(online, model, pred, std, spans, gravity, new_offset)
-            pred, std = res.pred, res.std
+            pred, std, model.info["online"] = res.pred, res.std, res.info
         predictions[t.name] = pred
         model.info["truth"] = {"timing": columns.timing, "target": list(columns.target),
                                "scored_against": columns.scored_against}

@@ -78,19 +78,17 @@ def per_axis(value, axes) -> np.ndarray:
 def correct_model(method: str, model, pred, std, spans, gravity: float, new_offset=None):
     """:func:`correct` for a fitted model (:class:`accelcal.calib.model.CalibrationModel`): the prior is
     the new power-up's offset spread (sigma_to sqrt(1 + 1/K) per axis: ``new_offset``, else the one
-    its band assumed, stored with it), the noise its within-drive validation scatter. Stamps
-    ``model.info["online"]``; BadInput naming ``--online`` for a model without that state (one
-    fitted without the turn-on prior, or without uncertainty)."""
+    its band assumed, stored with it), the noise its within-drive validation scatter; BadInput
+    naming ``--online`` for a model without that state (one fitted without the turn-on prior, or
+    without uncertainty)."""
     unc = model.info.get("uncertainty") or {}
     prior = new_offset if new_offset is not None else (unc.get("between_drives") if unc.get("between_from")
                                                        == "datasheet turn-on" else None)
     if prior is None or std is None:
         raise BadInput(f"model of trainer {model.trainer!r} carries no turn-on prior for the online estimator "
                        "(calibrate it with --turn-on-sigma and its uncertainty)", field="--online")
-    res = correct(method, pred, std, model.axes, spans, prior_sigma=prior, between_sigma=unc.get("between_drives"),
-                  noise_sigma=unc.get("within_std"), gravity=gravity)
-    model.info["online"] = res.info
-    return res
+    return correct(method, pred, std, model.axes, spans, prior_sigma=prior, between_sigma=unc.get("between_drives"),
+                   noise_sigma=unc.get("within_std"), gravity=gravity)
 
 
 def kalman_config(drive, gravity: float) -> bias_kalman.BiasKalmanConfig:
@@ -168,3 +166,40 @@ def correct(method: str, pred: np.ndarray, std: np.ndarray | None, axes, spans, 
         out_std = np.sqrt(np.maximum(std ** 2 - between ** 2, 0.0) + s ** 2)
     info = {"method": method, "prior_sigma": prior[idx].tolist(), "gravity": float(gravity), "drives": used}
     return OnlineResult(pred - b, out_std, b, s, info)
+
+
+def rescore(report, test_drives, method: str, gravity: float = STANDARD_GRAVITY):
+    """``report`` (a :class:`accelcal.calib.report.CalibrationReport` scored on whole separate
+    ``test_drives``) under the online protocol ``method``, without retraining: every model with a
+    band and the turn-on prior gets its test output corrected (:func:`correct_model`) and its rows
+    rescored on the same rows against the same truth (floors, raw and excitation are the offline
+    rows'; ``online`` says which protocol). Lets ``demo`` and ``paper`` put both protocols side by side."""
+    check_method(method)
+    te_truth = np.asarray(report.test["truth"])
+    if sum(d.n for d in test_drives) != len(te_truth):
+        raise ValueError("rescore needs the report of calibrate(..., test=test_drives): all their rows")
+    spans = [(d, slice(None)) for d in test_drives]
+    rows, preds, used = [], {}, None
+    for name, model in report.models.items():
+        mine = [dict(r) for r in report.rows if r["trainer"] == name]
+        if method == "none" or model.kind == "none" or model.unc_sigma is None:
+            preds[name] = report.test["predictions"][name]
+            rows += [{**r, "online": "none"} for r in mine]
+            continue
+        outs = [model.predict_with_std(d) for d in test_drives]
+        pred = np.concatenate([o[0] for o in outs])
+        std = np.concatenate([o[1] for o in outs])
+        res = correct_model(method, model, pred, std, spans, gravity)
+        preds[name], used = res.pred, res.info["drives"]
+        err = te_truth - res.pred
+        cover = np.mean(np.abs(err) <= 2.0 * res.std, axis=0)
+        for k, r in enumerate(mine):
+            rmse = float(np.sqrt(np.mean(err[:, k] ** 2)))
+            raw = r["raw_rmse"]
+            r.update(rmse=rmse, max_error=float(np.max(np.abs(err[:, k]))), online=method,
+                     reduction_pct=None if not raw else 100.0 * (1.0 - rmse / raw),
+                     sigma_mean=float(res.std[:, k].mean()), coverage_2sigma=float(cover[k]))
+        rows += mine
+    test = {**report.test, "predictions": preds}
+    return type(report)(rows, report.models, report.axes, report.reference, report.feature_spec, test,
+                        {**report.info, "online": method, "online_drives": used})

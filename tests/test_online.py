@@ -129,3 +129,19 @@ def test_apply_online_writes_the_estimate_and_refuses_a_model_without_its_prior(
     rc = main(["apply", str(without), str(p_test), "--out", str(bad), "--online", "standstill", "--json"])
     o, err = capsys.readouterr()
     assert rc == 2 and "--online" in err and json.loads(o)["error"]["field"] == "--online" and not bad.exists()
+
+
+def test_rescore_equals_calibrating_with_the_online_protocol(pair):
+    """demo and paper put both protocols side by side by rescoring the offline models: the same rows
+    as training with ``online=`` (the estimator sees the same outputs and priors)."""
+    from accelcal.calib.online import rescore
+
+    train, test = pair
+    off, on = _run(pair, "none", trainers="linear,fir"), _run(pair, "standstill", trainers="linear,fir")
+    again = rescore(off, [test], "standstill", gravity=train.meta["vehicle"]["gravity"])
+    for t in ("linear", "fir"):
+        a, b = again.row(t, "x"), on.row(t, "x")
+        assert a["online"] == b["online"] == "standstill"
+        for k in ("rmse", "max_error", "sigma_mean", "coverage_2sigma", "floor_blind", "raw_rmse"):
+            assert a[k] == pytest.approx(b[k], rel=1e-12), (t, k)
+    assert "online" not in off.models["linear"].info       # the offline report's models are not stamped

@@ -37,6 +37,10 @@ def add_arguments(p):
     p.add_argument("--trainers", default=d.trainers,
                    help="comma list of trainer names (see `accelcal calibrate --help`) or all (default)")
     p.add_argument("--features", default=d.features, help=f"network inputs (default {d.features})")
+    p.add_argument("--online", default=d.online, metavar="none|standstill|kalman",
+                   help=f"the online protocol shown beside the offline one: the same models, each test output "
+                        f"corrected by a causal estimate of the new power-up's offset (default {d.online}; "
+                        "none: offline only; see `accelcal calibrate --help`)")
     p.add_argument("--hidden", default=",".join(str(h) for h in d.hidden),
                    help=f"hidden layer sizes (default {','.join(str(h) for h in d.hidden)})")
 
@@ -50,7 +54,7 @@ def run(args):
                      test=args.test, sensor=args.sensor, truth=args.truth, duration=args.duration,
                      seed=args.seed, repeats=args.repeats, reference=args.reference, timing=args.timing,
                      axes=args.axes, trainers=args.trainers, features=args.features,
-                     hidden=parse_hidden(args.hidden))
+                     hidden=parse_hidden(args.hidden), online=args.online)
     demo = run_demo(cfg)
     # the demo's recording shows its test drive, which no model trained on: all of it is test
     save_drive_recording(demo.drive, demo.recording, models=demo.report.models,
@@ -61,7 +65,15 @@ def run(args):
 def render(r):
     t = r["timings"]
     lines = [f"trained on {', '.join(r['train_scenarios'])}; tested on {r['test_scenario']} (a scenario not "
-             f"trained on); {r['n_repeats']} repeats of independent drives", r["table"], "",
+             f"trained on); {r['n_repeats']} repeats of independent drives", "offline (the static map alone):",
+             r["table"], ""]
+    if r.get("online"):
+        rest = [d.get("standstill_rows") for d in r["online"].get("estimator") or []]
+        seen = (f"; standstill rows of the test drives: {', '.join(str(n) for n in rest)}"
+                if rest and all(n is not None for n in rest) else "")
+        lines += [f"online ({r['online']['method']}: the same models, each test output less a causal estimate "
+                  f"of the new power-up's offset{seen}):", r["online"]["table"], ""]
+    lines += [
              f"wrote {r['drive']}, {r['plot']}, {r['recording']}" + (f", {r['model']}" if r["model"] else "")
              + " (repeat 0)",
              f"took {t['total_s']:.1f} s (drives {t['drive_s']:.1f}, calibration {t['calibrate_s']:.1f}, "

@@ -56,14 +56,16 @@ def render(r):
     lines = [f"paper Table 1 on synthetic '{p['scenario']}' drives, sensor 'paper', {r['n_seeds']} seed(s) "
              f"{r['seeds']}, reference {r['reference']}; {p['seeds']}",
              f"scored against {r['scored_against']} on the independent test drive; raw RMSE {fmt(r['raw_rmse'])}, "
-             f"floors static {fmt(r['floor_static'])} / filtered {fmt(r['floor_filtered'])} m/s^2 (true parameters; "
+             f"floors static {fmt(r['floor_static'])} / filtered {fmt(r['floor_filtered'])} / blind "
+             f"{fmt(r['floor_blind'])} m/s^2 (true parameters; blind: with the training power-up's turn-on; "
              "no stop rule reads them)",
              f"stop: epochs {r['stop_rule']['epochs']}, validation max_fail {r['stop_rule']['max_fail']} (best weights), "
              f"min_grad {r['stop_rule']['min_grad']}, no goal; GN rank cut-off {g['rtol']:.3g} ({g['rule']})",
-             f"{'method':<8} {'RMSE (mean +/- ci95)':>22} {'iters':>7} {'passes':>7} {'reduct%':>8}   "
-             f"{'paper RMSE':>10} {'paper iters':>11}"]
+             f"{'method':<8} {'RMSE (mean +/- ci95)':>22} {'+ ' + r['online']['method']:>22} {'iters':>7} "
+             f"{'passes':>7} {'reduct%':>8}   {'paper RMSE':>10} {'paper iters':>11}"]
     for row in r["rows"]:
-        lines.append(f"{row['method']:<8} {fmt(row['rmse']):>22} {_num(row['iterations_mean'], 7)} "
+        lines.append(f"{row['method']:<8} {fmt(row['rmse']):>22} {fmt(r['online']['rmse'][row['method']]):>22} "
+                     f"{_num(row['iterations_mean'], 7)} "
                      f"{_num(row['trial_passes_mean'], 7)} {_num(row['reduction_pct_mean'], 8, 1)}   "
                      f"{_num(row['paper_rmse'], 10, 4)} {_num(row['paper_iterations'], 11)}")
     for key, s in r.get("gn_rtol_sweep", {}).items():

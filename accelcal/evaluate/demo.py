@@ -32,6 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from accelcal.calib.api import calibrate
+from accelcal.calib.online import rescore
+from accelcal.calib.signals import STANDARD_GRAVITY
 from accelcal.calib.report import CalibrationReport
 from accelcal.calib.plots import plot_report
 from accelcal.core.atomic import write_json
@@ -53,6 +55,8 @@ class DemoRun:
     drive: Drive                   # repeat 0's test drive
     report: CalibrationReport      # repeat 0's report
     summary: RepeatReport          # every repeat, aggregated
+    online: RepeatReport | None    # the same under cfg.online (None when "none")
+    online_drives: list            # per repeat, what the estimator did on the test drive
     drive_path: Path
     plot_path: Path
     model_path: Path | None
@@ -74,7 +78,7 @@ def run_demo(cfg: DemoConfig) -> DemoRun:
     timings = {"drive_s": 0.0, "calibrate_s": 0.0}
     cache = Cache()
     t0 = time.perf_counter()
-    reports, labels, first_test = [], [], None
+    reports, labels, tests, first_test = [], [], [], None
     # the datasheet's turn-on repeatability: what a user knows about the next power cycle's bias
     turn_on = turn_on_sigma(cfg.sensor, cfg.axes)
     for r in range(cfg.repeats):
@@ -93,16 +97,26 @@ def run_demo(cfg: DemoConfig) -> DemoRun:
         timings["calibrate_s"] += time.perf_counter() - t
         labels.append({"repeat": r, **seeds, "label": f"seed {seeds['drive_seed']}",
                        "train": [_describe(d) for d in train], "test": [_describe(test)]})
+        tests.append(test)
         if first_test is None:
             first_test = test
     summary = aggregate(reports, labels)
+    # the online protocol on the same models (no retraining): what a causal estimate of each test
+    # drive's new power-up offset buys over the static map
+    rescored = [] if cfg.online == "none" else [
+        rescore(rep, [test], cfg.online, gravity=(test.meta.get("vehicle") or {}).get("gravity", STANDARD_GRAVITY))
+        for rep, test in zip(reports, tests)]
+    online = aggregate(rescored, labels) if rescored else None
+    # what the estimator had to work with: standstill rows (standstill) per repeat's test drive
+    online_drives = [(rep.info.get("online_drives") or [{}])[0] for rep in rescored]
 
     t2 = time.perf_counter()
     report = reports[0]
     drive_path = first_test.save(cfg.out / "drive.parquet")
     model_path = report.models["lm"].save(cfg.out / "lm.model.npz") if "lm" in report.models else None
     plot_report(report, cfg.out / "comparison.png", summary_rows=summary.rows)
-    return DemoRun(cfg=cfg, drive=first_test, report=report, summary=summary, drive_path=drive_path,
+    return DemoRun(cfg=cfg, drive=first_test, report=report, summary=summary, online=online,
+                   online_drives=online_drives, drive_path=drive_path,
                    plot_path=cfg.out / "comparison.png", model_path=model_path, recording=cfg.out / "recording.rrd",
                    timings=timings, started=t0, outputs_started=t2)
 
@@ -130,6 +144,8 @@ def finish_demo(run: DemoRun) -> dict:
            "hidden": list(cfg.hidden), "axes": cfg.axes, "reference": cfg.reference,
            "first_repeat": {"info": run.report.info, "features": run.report.feature_spec,
                             "table": run.report.table()},
-           "timings": timings, "table": run.summary.table()}
+           "timings": timings, "table": run.summary.table(),
+           "online": None if run.online is None else {"method": cfg.online, **run.online.to_dict(),
+                                                      "estimator": run.online_drives, "table": run.online.table()}}
     write_json(cfg.out / "results.json", out)
     return out

@@ -17,6 +17,8 @@ from pathlib import Path
 
 from accelcal.core.errors import BadInput
 
+from accelcal.calib.online import check_method
+
 
 @dataclass(frozen=True)
 class DemoConfig:
@@ -34,6 +36,9 @@ class DemoConfig:
     trainers: str = "all"
     features: str = "taps"
     hidden: tuple[int, ...] = (3,)
+    #: the online protocol beside the offline one (accelcal.calib.online): the same models, each test
+    #: output corrected by a causal estimate of the new power-up's offset; "none" shows offline only
+    online: str = "standstill"
 
     def validate(self) -> "DemoConfig":
         if self.duration is not None and not (self.duration > 0):
@@ -48,6 +53,7 @@ class DemoConfig:
             # repeat r draws every drive with seed + r: the test drive would be a training drive
             raise BadInput(f"test scenario {self.test!r} is also a training scenario; the demo tests on a "
                            "scenario it has not trained on", field="--test")
+        check_method(self.online)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise BadInput(f"seed {self.seed!r} must be an integer >= 0", field="--seed")
         return self

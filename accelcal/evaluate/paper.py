@@ -47,7 +47,9 @@ from accelcal.core.progress import log
 from accelcal.calib.api import calibrate
 from accelcal.calib.gauss_newton import STANDARD_RULE, standard_rtol
 from accelcal.calib.plots import _pyplot, _save, rmse_curve
+from accelcal.calib.online import rescore
 from accelcal.calib.registry import TRAINERS
+from accelcal.evaluate.datasheet import drive_turn_on_sigma
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.evaluate.stats import fmt, summarize, win_rate
 from accelcal.sim.pipeline import generate_drive
@@ -56,6 +58,9 @@ from accelcal.sim.pipeline import generate_drive
 PAPER_TABLE = {"lm": (0.0318, 12), "gn": (0.0326, 28), "gd": (0.0893, 1000)}
 #: The rows of the table: the paper's three trainers, then the closed-form baselines.
 METHODS = ("lm", "gn", "gd", "linear", "fir")
+#: the online protocol put beside the offline one: zero-velocity updates at the drive's stops
+#: (the stop-and-go drive stops), the same trained models rescored (accelcal.calib.online.rescore)
+ONLINE = "standstill"
 PAPER_SCENARIO = "stop-and-go"
 #: Test drive of seed s: seed s + TEST_SEED_OFFSET of the same unit (unit_seed s); far above any
 #: seed list a table uses, so no test drive is another seed's training drive.
@@ -136,14 +141,19 @@ def run_seed(seed: int, *, reference: str = "truth", timing: str = "instant", gn
     kw = {"reference": reference, "features": "paper", "axes": ("x",), "seed": seed, "timing": timing,
           "test": [test], "skip": False}
     options = {"lm": STOP_RULE, "gn": {**STOP_RULE, "rtol": gn_rtol}, "gd": STOP_RULE}
-    report = calibrate([train], trainers=METHODS, options=options, floor=oracle_floor, **kw)
+    # the datasheet's turn-on repeatability: the band's new-power-up spread and the online prior
+    report = calibrate([train], trainers=METHODS, options=options, floor=oracle_floor,
+                       turn_on_sigma=drive_turn_on_sigma([train], "x"), **kw)
+    online = rescore(report, [test], ONLINE, gravity=(train.meta.get("vehicle") or {}).get("gravity", 9.81))
     first = report.rows[0]
     rec = {"seed": int(seed), "train_seed": int(train.meta.get("seed", seed)),
            "test_seed": int(test.meta.get("seed", seed + TEST_SEED_OFFSET)),
            "unit_seed": (train.meta.get("seeds") or {}).get("unit_seed", int(seed)),
            "raw_rmse": first["raw_rmse"], "floor_static": first["floor_static"],
            "floor_filtered": first["floor_filtered"], "scored_against": first["scored_against"],
-           "methods": {m: _method_row(report, m) for m in METHODS}, "gn_rtol": {}}
+           "methods": {m: _method_row(report, m) for m in METHODS}, "gn_rtol": {},
+           "online": {m: {k: online.row(m, "x")[k] for k in ("rmse", "sigma_mean", "coverage_2sigma")}
+                      for m in METHODS}, "floor_blind": first.get("floor_blind")}
     for rt in sweep:
         rep = calibrate([train], trainers=("gn",), options={"gn": {**STOP_RULE, "rtol": rt}}, **kw)
         rec["gn_rtol"][f"{rt:g}"] = _method_row(rep, "gn")
@@ -269,13 +279,20 @@ def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "inst
                            "trial_passes_per_seed": [g["trial_passes"] for g in gn_rows],
                            "lm_wins_gn": vs["rate"], "lm_vs_gn": vs, "lm_minus_gn_rmse": _paired(rm["lm"], g_rmse)}
     text, claims = verdict(rows, lm_gn, lm_fir, diff_gn, len(counted), sweep_rows)
+    on = {m: summarize([r["online"][m]["rmse"] for r in counted]) for m in METHODS}
+    on_fir = win_rate([r["online"]["lm"]["rmse"] for r in counted], [r["online"]["fir"]["rmse"] for r in counted])
+    online = {"method": ONLINE, "rmse": on, "lm_vs_fir": on_fir,
+              "coverage_2sigma": {m: summarize([r["online"][m]["coverage_2sigma"] for r in counted]) for m in METHODS}}
+    text += (f" With the {ONLINE} estimate of the new power-up's offset (the same models): LM {fmt(on['lm'])}, "
+             f"GN {fmt(on['gn'])}, linear {fmt(on['linear'])}, fir {fmt(on['fir'])} (LM lower than fir on "
+             f"{on_fir['wins']}/{on_fir['n']}).")
     first = reports[0]
     result = {
         "rows": [rows[m] for m in METHODS], "seeds": list(seeds), "n_seeds": len(counted),
         "unexcited_seeds": [r["seed"] for r in per_seed if r not in counted],
         "lm_wins_gn": lm_gn["rate"], "lm_vs_gn": lm_gn, "lm_minus_gn_rmse": diff_gn,
         "lm_wins_fir": lm_fir["rate"], "lm_vs_fir": lm_fir,
-        "verdict": text, "claims": claims,
+        "verdict": text, "claims": claims, "online": online, "floor_blind": _spread(counted, "floor_blind"),
         "raw_rmse": _spread(counted, "raw_rmse"), "floor_static": _spread(counted, "floor_static"),
         "floor_filtered": _spread(counted, "floor_filtered"),
         "floors_note": "from the unit's true parameters (accelcal.evaluate.oracle): reported, read by no stop rule",
