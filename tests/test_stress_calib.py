@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from accelcal.cli import main
+from accelcal.core.errors import BadInput
 from accelcal.evaluate.stress import (comparable, expand, load_spec_file, read_records, run_sweep, spec_from_mapping,
                                       validate)
 
@@ -221,3 +222,24 @@ def test_cross_drive_tests_on_an_independent_drive_of_the_unit(tmp_path, monkeyp
         assert seen["kw"].get("allow_other_unit") is ("allow_other_unit" in inspect.signature(real).parameters or None)
     else:
         assert tr == te and seen["n"] == (850, 150)   # one drive, 85 / 15
+
+
+def test_a_sweep_runs_the_online_protocol_and_hashes_offline_as_before(tmp_path):
+    """``online = "standstill"`` in a spec: every cell's test output corrected at the test drive's stops
+    (issue 26); ``online = "none"`` hashes as a spec without the key (old sweep folders resume)."""
+    base = {"scenarios": ["stop-and-go"], "sensors": ["automotive"], "seeds": [0], "trainers": ["linear"],
+            "protocols": ["cross-drive"], "duration": 60.0}
+    assert spec_from_mapping({**base, "online": "none"}).hash == spec_from_mapping(base).hash
+    assert spec_from_mapping({**base, "online": "standstill"}).hash != spec_from_mapping(base).hash
+    with pytest.raises(BadInput) as e:
+        spec_from_mapping({**base, "online": "zupt"})
+    assert e.value.field == "online" or "online" in str(e.value)
+    got = {}
+    for online in ("none", "standstill"):
+        out = tmp_path / online
+        run_sweep(spec_from_mapping({**base, "online": online}), out, backend="inline", cache_dir=cache_dir(tmp_path),
+                  log=None)
+        (rec,) = by_cell(out).values()
+        got[online] = rec["rows"][0]
+    assert got["standstill"]["online"] == "standstill" and got["none"]["online"] == "none"
+    assert got["standstill"]["rmse"] < 0.8 * got["none"]["rmse"], (got["standstill"]["rmse"], got["none"]["rmse"])

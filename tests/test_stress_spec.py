@@ -49,9 +49,11 @@ values = [10.0, 40.0]
     assert s.sensors[1].name == "consumer[noise.density_ug=200]"
     assert s.vary[0].values == (50.0, 200.0, 350.0, 500.0)
     assert s.vary[1].values == (10.0, 40.0)
-    # the hash is the sha256 of the canonical JSON of the spec without name/source
+    # the hash is the sha256 of the canonical JSON of the spec without name/source (and without the
+    # offline protocol's online = "none", so folders written before the key existed still resume)
     d = s.to_dict()
     d.pop("name")
+    assert d.pop("online") == "none"
     assert s.hash == hashlib.sha256(canonical_json(d).encode()).hexdigest()
     # the name does not change the numbers, so not the hash either; a seed does
     assert spec_from_mapping({**_raw(p), "name": "other"}, source="x").hash == s.hash

@@ -53,6 +53,8 @@ from accelcal.calib.api import calibrate
 from accelcal.calib.features import resolve
 from accelcal.calib.protocol import reference_columns
 from accelcal.calib.registry import TRAINERS
+from accelcal.calib.signals import STANDARD_GRAVITY
+from accelcal.evaluate.datasheet import drive_turn_on_sigma
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.evaluate.stress.grid import sensor_variants
 from accelcal.sim.path import manoeuvres
@@ -198,6 +200,11 @@ def _evaluate(task: dict) -> dict:
             raise BadInput(f"drive of {a.n} rows is too short to split at {st['train_fraction']}",
                            field="duration")
         train, test = [a.slice(0, k)], [b.slice(k, b.n)]
+    online = st.get("online", "none")
+    if online != "none":
+        # the estimator's prior: the part's datasheet turn-on repeatability, as on the command line
+        extra = {**extra, "online": online, "turn_on_sigma": drive_turn_on_sigma(train, st["axes"]),
+                 "gravity": (train[0].meta.get("vehicle") or {}).get("gravity", STANDARD_GRAVITY)}
     t0 = time.perf_counter()
     rep = calibrate(train, trainers=(cell["trainer"],), reference=st["reference"], features=st["features"],
                     axes=tuple(st["axes"]), test=test, seed=cell["seed"], floor=oracle_floor, **extra)

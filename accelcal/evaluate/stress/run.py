@@ -70,7 +70,7 @@ THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
               "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
 ROW_KEYS = ("axis", "rmse", "raw_rmse", "reduction_pct", "floor_static", "floor_filtered", "max_error", "iterations",
             "seconds", "stop_reason", "scored_against", "out_of_envelope_pct", "truth_rms", "noise_rms", "unexcited",
-            "sigma_mean", "coverage_2sigma")
+            "sigma_mean", "coverage_2sigma", "floor_blind", "raw_beats_floor_blind", "online")
 
 
 # -- evaluators -----------------------------------------------------------------------

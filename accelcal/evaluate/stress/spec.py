@@ -52,6 +52,8 @@ from accelcal.core import resources
 from accelcal.core.errors import BadInput, did_you_mean, require_file
 from accelcal.core.vocab import AXES, TRUTH_MODES
 
+from accelcal.calib.online import METHODS as ONLINE_METHODS
+
 PROTOCOLS = ("cross-drive", "same", "cross-scenario", "cross-unit")
 #: Protocol of a spec that names none: a calibration is judged on a drive it has not seen.
 DEFAULT_PROTOCOLS = ("cross-drive",)
@@ -62,7 +64,7 @@ EVALUATORS = {"calib": "accelcal.evaluate.stress.calib_eval", "synthetic": "acce
 
 _TOP_KEYS = {"name", "scenarios", "sensors", "seeds", "repeat", "trainers", "protocols", "truth", "duration",
              "axes", "features", "reference", "train_fraction", "unit_offset", "drive_offset", "train_scenarios",
-             "design", "vary", "evaluator", "evaluator_options"}
+             "design", "vary", "evaluator", "evaluator_options", "online"}
 _VARY_KEYS = {"key", "min", "max", "steps", "spacing", "values"}
 _SENSOR_KEYS = {"preset", "overrides", "label"}
 #: Fields that do not change any cell's numbers (excluded from the spec hash).
@@ -114,6 +116,9 @@ class SweepSpec:
     vary: tuple[Vary, ...] = ()
     evaluator: str = "calib"
     evaluator_options: tuple[tuple[str, Any], ...] = ()
+    #: the online protocol of every cell (accelcal.calib.online): "none" (the static map), "standstill"
+    #: or "kalman", with the preset's datasheet turn-on repeatability as the estimator's prior
+    online: str = "none"
     name: str = ""
     source: str = "spec"
 
@@ -136,6 +141,8 @@ class SweepSpec:
         d = self.to_dict()
         for k in _NOT_HASHED:
             d.pop(k, None)
+        if d.get("online") == "none":
+            d.pop("online")   # the offline protocol hashes as specs written before the key existed
         return hashlib.sha256(canonical_json(d).encode()).hexdigest()
 
     def settings(self) -> dict:
@@ -143,7 +150,8 @@ class SweepSpec:
         return {"truth": self.truth, "duration": self.duration, "axes": list(self.axes),
                 "features": self.features, "reference": self.reference,
                 "train_fraction": self.train_fraction, "unit_offset": self.unit_offset,
-                "drive_offset": self.drive_offset, "train_scenarios": list(self.train_scenarios)}
+                "drive_offset": self.drive_offset, "train_scenarios": list(self.train_scenarios),
+                "online": self.online}
 
     @property
     def options(self) -> dict:
@@ -313,6 +321,10 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> Sweep
     name = data.get("name", "")
     if not isinstance(name, str):
         raise bad("name", f"must be a string, got {name!r}")
+    online = data.get("online", "none")
+    if online not in ONLINE_METHODS:
+        raise bad("online", f"unknown online estimator {online!r}{did_you_mean(str(online), ONLINE_METHODS)} "
+                            f"(known: {', '.join(ONLINE_METHODS)})")
 
     if "cross-scenario" in protocols:
         for s in train_scenarios:
@@ -330,7 +342,7 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> Sweep
                      protocols=protocols, truth=truth, duration=duration, axes=axes, features=features,
                      reference=reference, train_fraction=float(tf), unit_offset=uo, drive_offset=do,
                      train_scenarios=train_scenarios, design=design, vary=vary, evaluator=evaluator,
-                     evaluator_options=tuple(sorted(dict(opts).items())), name=name, source=where)
+                     evaluator_options=tuple(sorted(dict(opts).items())), online=online, name=name, source=where)
 
 
 def _reject_unknown(table: Mapping, known: set, prefix: str, bad) -> None:
