@@ -2,7 +2,8 @@
 
 Every figure in RESULTS.md is a ``{{source/path|format}}`` placeholder of the template, filled from
 what this script measures by running the commands a user runs (``accelcal demo``, ``accelcal paper``,
-``benchmarks/generalize.py``, ``benchmarks/online.py``, ``accelcal stress roads-drivers``), each with
+``benchmarks/generalize.py``, ``benchmarks/online.py``, ``benchmarks/drive_offsets.py`` (twice),
+``accelcal stress roads-drivers``), each with
 ``--json``. The filled-in
 values are stored in ``benchmarks/results.json`` beside the document, so that:
 
@@ -140,8 +141,10 @@ def _derived(src: dict) -> dict:
     demo = src["demo"]["results"]
     cal = [r for r in demo if r["trainer"] in ("lm", "gn", "gd", "adam", "linear", "fir") and not r["unexcited"]]
     ratios = [r["rmse_over_ff"]["mean"] for r in cal]
+    fp = [r["rmse_over_fp"]["mean"] for r in cal if r.get("rmse_over_fp", {}).get("mean") is not None]
     lm_cov = [r["coverage_2sigma"] for r in demo if r["trainer"] == "lm"]
     return {"demo_cal_over_ff_min": min(ratios), "demo_cal_over_ff_max": max(ratios),
+            "demo_cal_over_fp_min": min(fp) if fp else None, "demo_cal_over_fp_max": max(fp) if fp else None,
             "demo_lm_cov_min": min(lm_cov), "demo_lm_cov_max": max(lm_cov),
             "generalize_pairs": len(src["generalize"]["pairs"]),
             "online_table": _online_table(src["online"]["rows"]),
@@ -162,6 +165,8 @@ def measure(log=print) -> dict:
                  ("paper", cli + ["paper", "--json", "--quiet"]),
                  ("generalize", [py, str(ROOT / "benchmarks" / "generalize.py"), "--json"]),
                  ("online", [py, str(ROOT / "benchmarks" / "online.py"), "--json"]),
+                 ("offsets_h3", [py, str(ROOT / "benchmarks" / "drive_offsets.py"), "--json", "--hidden", "3"]),
+                 ("offsets_h5", [py, str(ROOT / "benchmarks" / "drive_offsets.py"), "--json", "--hidden", "5"]),
                  ("roads_sweep", cli + ["stress", str(ROOT / "sweeps" / "roads-drivers.toml"), "--out",
                                         str(Path(tmp) / "roads"), "--workers", "2", "--json", "--quiet"])]
         for name, cmd in steps:

@@ -49,6 +49,7 @@ from accelcal.core.drive import Drive, import_table
 from accelcal.core.errors import BadInput
 from accelcal.core.progress import progress
 
+from accelcal.calib import drive_offsets as _offsets
 from accelcal.calib import metrics, uncertainty
 from accelcal.calib import online as _online
 from accelcal.calib.features import FeatureSpec, MinMax, resolve
@@ -85,7 +86,7 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
               p0: torch.Tensor | None = None, skip: bool | None = None,
               floor: Floor | None = None, timing: str = "band", allow_other_unit: bool = False,
               with_uncertainty: bool = True, turn_on_sigma=None, online: str = "none",
-              gravity: float = STANDARD_GRAVITY) -> CalibrationReport:
+              gravity: float = STANDARD_GRAVITY, drive_offsets: bool = True) -> CalibrationReport:
     """Train the requested calibrators on ``train`` drives and evaluate them on test data.
 
     Parameters
@@ -152,6 +153,12 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
         row by row; the rows' band then carries the estimator's sigma. Needs ``turn_on_sigma`` (the
         estimator's prior) and a model with uncertainty; rows ``online``, ``info["online"]``.
     gravity : local g in m/s^2 (the online estimators' |f| = g); the standard 9.80665 by default.
+    drive_offsets : fit one offset per training power-up beside the map (default on;
+        :mod:`accelcal.calib.drive_offsets`): every trainer then learns the unit, not the differences
+        between the training drives' turn-on biases; the map's constant is the equal-weight mean over
+        the power-ups. Each model's ``info["drive_offsets"]`` holds the fitted offsets with their std
+        and, for simulated drives, the true turn-on differences. Drives of one power-up (or one
+        drive): no offsets, the plain fit. False: the pooled fit of earlier versions.
 
     An axis whose training target moves less than the noise (the ``unexcited`` test of the rows,
     on the training rows: a straight cruise's y) identifies nothing but its offset: every model
@@ -197,12 +204,14 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
     # training drive sends the tanh units where no data constrained them.
     net = MLP((spec.n_inputs, *hidden, len(axes)), skip=bool(skip), clamp=True, fixed_skip=bool(skip))
     _check_sizes(net, chosen, blocks, train)
-    ctx, extension = _context(net, blocks, train, spec, reference, axes, seed, device, p0)
+    groups = ((_offsets.labels(train, blocks.train_parts), _offsets.labels(train, blocks.val_parts))
+              if drive_offsets else (None, None))
+    ctx, extension = _context(net, blocks, train, spec, reference, axes, seed, device, p0, groups)
     offsets = _offset_only_axes(blocks, axes)
     turn_on = None if turn_on_sigma is None else _online.per_axis(turn_on_sigma, axes)
     # the datasheet's turn-on repeatability: the fit averaged the K training power-ups' offsets, so a
     # new power-up is off by a draw of sigma_to^2 (1 + 1/K)
-    k_drives = len([p for p in blocks.train_parts if len(p.t)])
+    k_drives = len(_offsets.groups(train, blocks.train_parts))
     new_offset = None if turn_on is None else turn_on * np.sqrt(1.0 + 1.0 / max(k_drives, 1))
 
     rows: list[dict] = []
@@ -218,6 +227,8 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
             model.extension = extension
         if model.kind != "none":
             model.offset_only = offsets
+            if ctx.groups is not None:
+                _fit_offsets(model, ctx, blocks, train, axes)
         if with_uncertainty and model.kind != "none":
             uncertainty.fit_model(model, ctx, blocks.train_parts, blocks.val_parts, train,
                                   between_prior=None if new_offset is None else new_offset ** 2)
@@ -253,6 +264,8 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
             "envelope_extension": extension is not None and not net.skip,
             "train_unexcited": "".join(sorted(offsets or {})),
             "turn_on_sigma": None if turn_on is None else turn_on.tolist(),
+            "drive_offsets": bool(drive_offsets), "power_ups": 1 if ctx.groups is None else int(ctx.groups.max()) + 1,
+            "offsets": {n: m.info["drive_offsets"] for n, m in models.items() if "drive_offsets" in m.info} or None,
             "online": online,
             "out_of_envelope_pct": {r["trainer"]: r["out_of_envelope_pct"] for r in rows},
             "floor": None if found is None else {k: v for k, v in found.items() if k not in FLOOR_KEYS},
@@ -300,16 +313,20 @@ def _check_sizes(net: MLP, chosen: Sequence[Trainer], blocks: _Blocks, train) ->
 
 
 def _context(net: MLP, blocks: _Blocks, train, spec: FeatureSpec, reference: str, axes, seed: int, device,
-             p0: torch.Tensor | None) -> FitContext:
+             p0: torch.Tensor | None, groups=(None, None)) -> FitContext:
     """Normalization on training rows only (the test data must not leak into it), the problems,
-    and the initial weights every network trainer starts from."""
+    and the initial weights every network trainer starts from. ``groups``: the power-up labels of
+    the training and the validation rows (per-drive offsets, :mod:`accelcal.calib.drive_offsets`;
+    the validation rows are scored about their own drives' offsets too, which are those of the
+    training rows before them: the same power-up)."""
     tr, va = blocks.tr, blocks.va
+    lab, lab_val = groups
     x_norm = MinMax.fit(tr["X"])
     y_norm = MinMax.fit(tr["T"])
-    train_problem = Problem(net, x_norm.forward(tr["X"]), y_norm.forward(tr["T"]), device=device)
+    train_problem = Problem(net, x_norm.forward(tr["X"]), y_norm.forward(tr["T"]), device=device, groups=lab)
     extension = None
     if not net.skip and len(net.sizes) > 2:
-        extension = _extension_slope(net, spec, train_problem)
+        extension = _extension_slope(net, spec, train_problem, lab)
     val_problem = None
     if len(va["t"]):
         Zv, Tv = x_norm.forward(va["X"]), y_norm.forward(va["T"])
@@ -317,20 +334,35 @@ def _context(net: MLP, blocks: _Blocks, train, spec: FeatureSpec, reference: str
             # the network's validation output is then f(clip z) + L (z - clip z): scoring f(clip z)
             # against T - L (z - clip z) is the same residual without touching the trainers
             Tv = Tv - (Zv - np.clip(Zv, -1.0, 1.0)) @ extension.T
-        val_problem = Problem(net, Zv, Tv, device=device)
+        val_problem = Problem(net, Zv, Tv, device=device, groups=lab_val)
     if p0 is None:
         p0 = init_weights(net, torch.Generator().manual_seed(int(seed)))
         if net.skip:
-            p0 = init_output_lsq(net, p0, train_problem.X, train_problem.T)
+            p0 = init_output_lsq(net, p0, _offsets.within(train_problem.X, lab), _offsets.within(train_problem.T, lab))
     elif tuple(p0.shape) != (net.n_params,):
         raise BadInput(f"initial weights have shape {tuple(p0.shape)}, expected ({net.n_params},)", field="p0")
     ctx = FitContext(trainer="", axes=axes, reference=reference, feature_spec=spec.to_dict(), net=net, p0=p0,
                      train=train_problem, val=val_problem, x_norm=x_norm, y_norm=y_norm, targets=tr["T"],
-                     raw3=functools.cache(lambda: _raw3(train, blocks.train_parts)))
+                     raw3=functools.cache(lambda: _raw3(train, blocks.train_parts)), groups=lab)
     return ctx, extension
 
 
-def _extension_slope(net: MLP, spec: FeatureSpec, train_problem: Problem) -> np.ndarray:
+def _fit_offsets(model: CalibrationModel, ctx: FitContext, blocks: _Blocks, train, axes) -> None:
+    """The fitted per-drive offsets of ``model`` from its training residuals; the map's constant moves to
+    their equal-weight gauge (:func:`accelcal.calib.drive_offsets.offsets`); ``info["drive_offsets"]``."""
+    parts = [p for p in blocks.train_parts if len(p.t)]
+    X = np.concatenate([model.inputs(train[p.drive])[p.rows] for p in parts], axis=0)
+    fit = _offsets.offsets(blocks.tr["T"] - model.predict_inputs(X), ctx.groups)
+    raw3 = ctx.raw3() if model.kind == "linear" else None
+    fit = _offsets.with_map_part(fit, uncertainty.offset_map_var(model, X, ctx.groups,
+                                                                 fit.within * np.sqrt(fit.inflation), raw3))
+    model.shift_output(fit.shift)
+    if model.offset_only:     # y = raw - offset there: its constant is the offset
+        model.offset_only = {a: v - float(fit.shift[axes.index(a)]) for a, v in model.offset_only.items()}
+    model.info["drive_offsets"] = _offsets.summary(fit, train, blocks.train_parts, axes)
+
+
+def _extension_slope(net: MLP, spec: FeatureSpec, train_problem: Problem, lab=None) -> np.ndarray:
     """L (n_out, n_in, normalized units) of a plain network's continuation beyond the envelope: the
     least-squares affine fit of the training targets on the current raw samples a_o(k) alone
     (:func:`accelcal.calib.fir.fir_params` on those columns; 0 for delayed taps and n(k)),
@@ -338,7 +370,8 @@ def _extension_slope(net: MLP, spec: FeatureSpec, train_problem: Problem) -> np.
     cols = np.array([c.startswith("a_raw_") and c.endswith("(k)") for c in spec.columns])
     L = np.zeros((net.n_out, net.n_in))
     if cols.any():
-        sub = fir_params(train_problem.X[:, torch.as_tensor(cols)], train_problem.T)
+        sub = fir_params(_offsets.within(train_problem.X[:, torch.as_tensor(cols)], lab),
+                         _offsets.within(train_problem.T, lab))
         L[:, cols] = sub[:net.n_out * int(cols.sum())].view(net.n_out, int(cols.sum())).cpu().numpy()
     return L
 

@@ -14,7 +14,7 @@ from accelcal.calib.trainer import FitContext, Trainer
 
 
 def fit_linear_calibration(ctx: FitContext, options: None) -> CalibrationModel:
-    return ctx.linear_model(fit_linear(ctx.raw3(), ctx.targets))
+    return ctx.linear_model(fit_linear(ctx.within(ctx.raw3()), ctx.within(ctx.targets)))
 
 
 def fit_none(ctx: FitContext, options: None) -> CalibrationModel:

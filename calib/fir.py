@@ -40,7 +40,7 @@ def fir_params(X: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
 
 def fit_fir(ctx: FitContext, options: None) -> CalibrationModel:
     net = MLP((ctx.net.n_in, ctx.net.n_out))
-    params = fir_params(ctx.train.X, ctx.train.T).detach().cpu().numpy().astype(np.float64)
+    params = fir_params(ctx.within(ctx.train.X), ctx.within(ctx.train.T)).detach().cpu().numpy().astype(np.float64)
     if not np.isfinite(params).all():
         raise RuntimeError("the fir least-squares fit is not finite")
     return CalibrationModel(kind="mlp", trainer=ctx.trainer, axes=ctx.axes, feature_spec=ctx.feature_spec,

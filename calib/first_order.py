@@ -47,13 +47,18 @@ class AdamOptions:
 
 
 def mse_and_grad(problem: Problem, p: torch.Tensor) -> tuple[float, torch.Tensor]:
-    """Training MSE and its gradient, accumulated chunk by chunk."""
+    """Training MSE and its gradient, accumulated chunk by chunk; with per-drive offsets
+    (``problem.groups``) those of the projected residual (:meth:`accelcal.calib.lsq.Problem.residual_shift`,
+    one extra forward pass without the graph)."""
     q = p.detach().clone().requires_grad_(True)
     total = 0.0
     grad = torch.zeros_like(q)
     m = problem.m
+    shift = problem.residual_shift(p.detach())
     for s, e in problem._bounds():
         r = problem.net.activations_t(q, problem.XT[:, s:e])[1].T - problem.T[s:e]
+        if shift is not None:
+            r = r - shift[s:e]
         loss = torch.sum(r * r) / m
         (gq,) = torch.autograd.grad(loss, q)
         grad += gq

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from scipy.linalg import lapack
 
+from accelcal.calib import drive_offsets
 from accelcal.calib.network import MLP, chunk_rows
 from accelcal.calib.two_layer import TwoLayerSums
 
@@ -53,11 +54,17 @@ class Problem:
     :class:`accelcal.calib.two_layer.TwoLayerSums`, P + 1 floats per sample for one output): LM and
     Gauss-Newton evaluate a trial step and, when it is accepted, form the normal equations
     at exactly those parameters, so the forward pass is not repeated.
+
+    ``groups``: the drive (power-up) label 0..K-1 of every row, or None. With K >= 2 drives the
+    objective is that of one free offset per drive and output beside the network, eliminated
+    exactly (:mod:`accelcal.calib.drive_offsets`, eq. 1-2): :meth:`sse`, :meth:`normal_equations`
+    and :meth:`residual_shift` are of the projected residual M r, so every trainer that reads them
+    fits the per-drive offsets as nuisance parameters.
     """
 
     def __init__(self, net: MLP, X, T, *, device="cpu", dtype=torch.float64,
                  chunk_bytes: int = DEFAULT_CHUNK_BYTES, cache_bytes: int = 128 << 20,
-                 structured: bool | None = None):
+                 structured: bool | None = None, groups: np.ndarray | None = None):
         self.net = net
         X = torch.as_tensor(X, dtype=dtype, device=device)
         self.T = torch.as_tensor(T, dtype=dtype, device=device)
@@ -76,8 +83,19 @@ class Problem:
         self._cache: tuple[torch.Tensor, list] | None = None
         self._ws: dict = {}
         self.structured = (len(net.sizes) == 3) if structured is None else bool(structured)
+        self.groups = None
+        self._E = self._n_d = None
+        if groups is not None:
+            groups = np.asarray(groups, dtype=np.int64)
+            if groups.shape != (self.n,):
+                raise ValueError(f"groups has shape {groups.shape}, expected ({self.n},)")
+            if len(np.unique(groups)) >= 2:
+                self.groups = groups
+                self._E = drive_offsets.indicator(groups, dtype, device)     # (n, K)
+                self._n_d = self._E.sum(0)
         # one hidden layer: J^T J from its Kronecker structure, J never formed (two_layer.py)
-        self._two = TwoLayerSums(net, self.XT, self.TT, self.rows, cache_bytes) if self.structured else None
+        self._two = (TwoLayerSums(net, self.XT, self.TT, self.rows, cache_bytes, E=self._E)
+                     if self.structured else None)
 
     @property
     def m(self) -> int:
@@ -107,14 +125,36 @@ class Problem:
         return scratch(self._ws, name, shape, self.T)
 
     def sse(self, p: torch.Tensor) -> float:
-        """Sum of squared residuals, forward pass in chunks (activations kept for reuse)."""
+        """Sum of squared (projected, with ``groups``) residuals, forward pass in chunks
+        (activations kept for reuse)."""
         if self._two is not None:
-            return self._two.sse(p)
+            sse, R = self._two.sse(p)
+            return sse if R is None else drive_offsets.project_sums(None, None, sse, None, R, self._n_d)[2]
         total = torch.zeros((), dtype=self.T.dtype, device=self.T.device)
+        R = None if self._E is None else self.T.new_zeros((self._E.shape[1], self.net.n_out))
         for s, e, _, yT in self._chunks(p, keep=True):
-            r = torch.sub(yT, self.TT[:, s:e], out=self._scratch("r", yT.shape)).reshape(-1)
+            rT = torch.sub(yT, self.TT[:, s:e], out=self._scratch("r", yT.shape))
+            r = rT.reshape(-1)
             total += torch.dot(r, r)
-        return float(total)
+            if R is not None:
+                R += self._E[s:e].T @ rT.T
+        if R is None:
+            return float(total)
+        return drive_offsets.project_sums(None, None, float(total), None, R, self._n_d)[2]
+
+    def residual_shift(self, p: torch.Tensor) -> torch.Tensor | None:
+        """(n, n_out) per row: the drive's mean residual less the overall one at ``p``, i.e.
+        r - M r of eq. 1 (the best offsets for p, negated); None without ``groups``. The
+        first-order trainers subtract it from their residuals (value and gradient of
+        ||M r||^2 alike: d/dp ||r - c||^2 with c held is 2 J^T M r)."""
+        if self._E is None:
+            return None
+        R = self.T.new_zeros((self._E.shape[1], self.net.n_out))
+        with torch.no_grad():
+            for s, e in self._bounds():
+                yT = self.net.activations_t(p, self.XT[:, s:e])[1]
+                R += self._E[s:e].T @ (yT.T - self.T[s:e])
+        return self._E @ (R / self._n_d[:, None]) - R.sum(0) / float(self._n_d.sum())
 
     def mse(self, p: torch.Tensor) -> float:
         return self.sse(p) / self.m
@@ -129,7 +169,10 @@ class Problem:
         with the number of outputs.
         """
         if self._two is not None:
-            return self._two.normal_equations(p)
+            A, g, sse, S, R = self._two.normal_equations(p)
+            if S is None:
+                return A, g, sse
+            return drive_offsets.project_sums(A, g, sse, S, R, self._n_d)
         P = self.net.n_params
         dt, dev = self.T.dtype, self.T.device
         A = torch.zeros((P, P), dtype=dt, device=dev)
@@ -137,14 +180,25 @@ class Problem:
         sse = torch.zeros((), dtype=dt, device=dev)
         if getattr(self, "_jt_buf", None) is None:
             self._jt_buf = torch.empty(P * min(self.rows, self.n) * self.net.n_out, dtype=dt, device=dev)
+        O = self.net.n_out
+        S = R = None
+        if self._E is not None:
+            S = torch.zeros((P, self._E.shape[1], O), dtype=dt, device=dev)
+            R = torch.zeros((self._E.shape[1], O), dtype=dt, device=dev)
         for s, e, hs, yT in self._chunks(p, keep=False):
             JT = self.net.jacobian_t(p, hs, out=self._jt_buf)
             r = (yT.T - self.T[s:e]).reshape(-1)
             A.addmm_(JT, JT.T)
             g.addmv_(JT, r)
             sse += r @ r
+            if S is not None:
+                # JT's columns are (sample, output) row-major: per-drive sums of dr/dp and of r (eq. 2)
+                S += torch.einsum("pco,ck->pko", JT.view(P, e - s, O), self._E[s:e])
+                R += self._E[s:e].T @ r.view(e - s, O)
         A = 0.5 * (A + A.T)  # gemm need not be bitwise symmetric; Cholesky wants it
-        return A, g, float(sse)
+        if S is None:
+            return A, g, float(sse)
+        return drive_offsets.project_sums(A, g, float(sse), S, R, self._n_d)
 
 
 def solve_spd(M: torch.Tensor, rhs: torch.Tensor, shift: "float | torch.Tensor" = 0.0) -> tuple[torch.Tensor, str]:

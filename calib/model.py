@@ -121,6 +121,20 @@ class CalibrationModel:
             y[:, k] = X[:, col] - offset
         return y
 
+    def shift_output(self, delta) -> None:
+        """Add ``delta`` (n_out,) m/s^2 to every output: the map's constant term (a network's output
+        bias b_L in normalized units, a linear calibration's d); used to move the constant to the
+        equal-weight gauge of the per-drive offsets (:mod:`accelcal.calib.drive_offsets`)."""
+        delta = np.asarray(delta, dtype=np.float64)
+        if self.kind == "linear":
+            self.coef = self.coef.copy()
+            self.coef[:, 3] += delta
+        elif self.kind == "mlp":
+            n_out = self.sizes[-1]
+            k = sum(a * b + b for a, b in zip(self.sizes[:-1], self.sizes[1:])) - n_out   # b_L
+            self.params = self.params.copy()
+            self.params[k:k + n_out] += delta / (0.5 * (self.y_norm.hi - self.y_norm.lo))
+
     def _offset_only_columns(self) -> list[tuple[int, int, float]]:
         """(output index, input column of a_raw_<axis>(k), offset) per offset-only axis."""
         if not self.offset_only:

@@ -66,6 +66,7 @@ class CalibrationReport:
             out[name] = {"rmse_mean": mean(r["rmse"] for r in keep),
                          "raw_rmse_mean": mean(r["raw_rmse"] for r in keep),
                          "rmse_over_floor_mean": mean(floor_ratio(r) for r in keep),
+                         "rmse_over_protocol_floor_mean": mean(protocol_ratio(r) for r in keep),
                          "coverage_2sigma_mean": mean(r.get("coverage_2sigma") for r in keep),
                          "out_of_envelope_pct": rows[0].get("out_of_envelope_pct"),
                          "axes": "".join(r["axis"] for r in keep),
@@ -79,7 +80,7 @@ class CalibrationReport:
         the mean predicted sigma and the +/- 2 sigma coverage; ``UNEXCITED`` ends the line of an
         axis whose truth moves less than the noise."""
         head = f"{'trainer':<8} {'axis':<4} {'rmse':>9} {'raw':>9} {'floor_st':>9} {'floor_fi':>9} " \
-               f"{'floor_bl':>9} {'rmse/ff':>8} {'reduct%':>8} {'max':>8} {'iters':>6} {'sec':>7} {'truth_rms':>9} " \
+               f"{'floor_bl':>9} {'rmse/ff':>8} {'rmse/fp':>8} {'reduct%':>8} {'max':>8} {'iters':>6} {'sec':>7} {'truth_rms':>9} " \
                f"{'noise':>8} {'out_env%':>8} {'sigma':>8} {'cov2s':>6}  stop"
         truth = f"scored against: {self.info.get('scored_against')} ({', '.join(self.info.get('truth_columns', []))})"
         lines = [f"reference: {self.reference}   features: {self.feature_spec.get('name')}   "
@@ -99,7 +100,8 @@ class CalibrationReport:
         if any(r.get("floor_filtered") is not None for r in self.rows):
             lines.append("floors: floor_st static (true parameters, sample by sample), floor_fi filtered "
                          "(+ the best non-causal linear filter), floor_bl blind (floor_st with the training "
-                         "drives' turn-on bias: no online estimate); rmse/ff = rmse / floor_fi")
+                         "drives' turn-on bias: no online estimate); rmse/ff = rmse / floor_fi; rmse/fp = rmse / the "
+                         "protocol's floor (floor_bl offline, floor_st with --online)")
         lines.append(head)
 
         def f(v, w, p):
@@ -111,7 +113,7 @@ class CalibrationReport:
         for r in self.rows:
             lines.append(f"{r['trainer']:<8} {r['axis']:<4} {f(r['rmse'], 9, 4)} {f(r['raw_rmse'], 9, 4)} "
                          f"{g(r['floor_static'], 9)} {g(r['floor_filtered'], 9)} {g(r.get('floor_blind'), 9)} "
-                         f"{g(floor_ratio(r), 8)} "
+                         f"{g(floor_ratio(r), 8)} {g(protocol_ratio(r), 8)} "
                          f"{f(r['reduction_pct'], 8, 1)} {f(r['max_error'], 8, 3)} "
                          f"{r['iterations']:>6d} {r['seconds']:>7.2f} {g(r.get('truth_rms'), 9)} "
                          f"{g(r.get('noise_rms'), 8)} {f(r.get('out_of_envelope_pct'), 8, 2)} "
@@ -129,6 +131,21 @@ class CalibrationReport:
 #: rows (z on a flat road under kinematic truth, y when cruising straight: spread 1e-8 m/s^2), which
 #: the floor's constant term fits; the white noise of the quietest preset alone is ~3e-3 per sample.
 NEGLIGIBLE = 1e-6
+
+
+def protocol_floor(row: Mapping) -> float | None:
+    """The floor a row's protocol can reach: ``floor_blind`` offline (a static map from earlier
+    power-ups cannot know the new one's turn-on), ``floor_static`` with an online estimate of it
+    (``row["online"]`` not ``none``); None where the row has not got it."""
+    key = "floor_static" if (row.get("online") or "none") != "none" else "floor_blind"
+    v = row.get(key)
+    return None if v is None or not v > NEGLIGIBLE else float(v)
+
+
+def protocol_ratio(row: Mapping) -> float | None:
+    """The demo's headline ratio ``rmse / protocol_floor``: 1 is all the protocol allows."""
+    fp, rmse = protocol_floor(row), row.get("rmse")
+    return None if fp is None or rmse is None else float(rmse) / fp
 
 
 def floor_ratio(row: Mapping) -> float | None:

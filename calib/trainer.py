@@ -17,6 +17,7 @@ import torch
 
 from accelcal.core.errors import BadInput
 
+from accelcal.calib import drive_offsets
 from accelcal.calib.features import MinMax, resolve
 from accelcal.calib.lsq import Problem, TrainResult
 from accelcal.calib.model import CalibrationModel
@@ -40,6 +41,13 @@ class FitContext:
     y_norm: MinMax
     targets: np.ndarray           # (n_train, n_out) training reference in m/s^2, not normalized
     raw3: Callable[[], np.ndarray]  # (n_train, 3) raw output of the training rows, built on first call
+    groups: np.ndarray | None = None  # (n_train,) power-up label of each training row, None: one power-up
+
+    def within(self, a):
+        """``a`` (training rows first) less each power-up's mean plus the overall mean: the closed-form
+        trainers fit on it to get the map of the joint fit with per-drive offsets (Frisch-Waugh-Lovell,
+        :mod:`accelcal.calib.drive_offsets` eq. 1); ``a`` itself with one power-up."""
+        return drive_offsets.within(a, self.groups)
 
     def network_model(self, result: TrainResult) -> CalibrationModel:
         """The trained shared network as a model (``kind="mlp"``)."""

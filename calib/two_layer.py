@@ -60,12 +60,18 @@ class TwoLayerSums:
     :meth:`sse` at p the normal equations at p need no second forward pass (LM and
     Gauss-Newton form them at exactly the trial point they accepted); otherwise it spans
     ``rows`` samples and the data go through it chunk by chunk.
+
+    ``E`` (n, K): the drive indicators of :mod:`accelcal.calib.drive_offsets`, or None; with it
+    :meth:`sse` also returns the per-drive residual sums R (K, O) and :meth:`normal_equations` the
+    per-drive sums S (P, K, O) of the Jacobian's rows (eq. 2 there), both from one extra product
+    W E per chunk: the rows of W are those of J up to the factors v.
     """
 
-    def __init__(self, net: MLP, XT: torch.Tensor, TT: torch.Tensor, rows: int, cache_bytes: int):
+    def __init__(self, net: MLP, XT: torch.Tensor, TT: torch.Tensor, rows: int, cache_bytes: int,
+                 E: torch.Tensor | None = None):
         if len(net.sizes) != 3:
             raise ValueError("structured normal equations need exactly one hidden layer")
-        self.net, self.XT, self.TT = net, XT, TT
+        self.net, self.XT, self.TT, self.E = net, XT, TT, E
         I, H, O = net.sizes
         n, dev = XT.shape[1], XT.device
         self.trained_skip = net.skip and not net.fixed_skip
@@ -128,7 +134,7 @@ class TwoLayerSums:
             c = self._chunks[(s, e)] = SimpleNamespace(
                 W=W, h=z[:H], r=z[nz:], r0=z[nz], zx=z[H + 1:nz], xt=x, ones=x[I:I + 1],
                 g=g, g3=g[:, None, :], x3=x[None, :I, :], Ugx=U[:H * I].view(H, I, e - s),
-                XT=self.XT[:, s:e], TT=self.TT[:, s:e],
+                XT=self.XT[:, s:e], TT=self.TT[:, s:e], E=None if self.E is None else self.E[s:e],
                 panels=[(Gp, W[a:], W[a:b].T) for Gp, a, b in self._panels])
         return c
 
@@ -144,20 +150,28 @@ class TwoLayerSums:
             c.zx.copy_(c.XT)
         return torch.dot(c.r0, c.r0) if len(r) == 1 else sum(torch.dot(ra, ra) for ra in r)
 
-    def sse(self, p: torch.Tensor) -> float:
-        """r^T r at p (the pass is kept in ``W`` when it spans all samples)."""
+    def sse(self, p: torch.Tensor) -> tuple[float, torch.Tensor | None]:
+        """r^T r at p and the per-drive sums R (K, O) of r (None without ``E``); the pass is kept
+        in ``W`` when it spans all samples."""
         W1b = torch.take(p, self._w1b)
         self.state = None
-        total = sum(self._forward_chunk(p, W1b, self._chunk(s, e)) for s, e in self.bounds)
+        total, R = 0.0, None
+        for s, e in self.bounds:
+            c = self._chunk(s, e)
+            total = total + self._forward_chunk(p, W1b, c)
+            if c.E is not None:
+                R = (c.r @ c.E).T if R is None else R + (c.r @ c.E).T
         if self.keep:
             self.state = p.detach().clone()
-        return float(total)
+        return float(total), R
 
-    def normal_equations(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, float]:
-        """(J^T J, J^T r, r^T r) at p in the parameter layout (rows of a fixed skip's S are 0)."""
+    def normal_equations(self, p: torch.Tensor):
+        """(J^T J, J^T r, r^T r, S, R) at p in the parameter layout (rows of a fixed skip's S are 0);
+        S (P, K, O) and R (K, O) are the per-drive sums of the class docstring (None without ``E``)."""
         O = self.net.n_out
         fresh = not (self.keep and self.state is not None and torch.equal(self.state, p))
         W1b = torch.take(p, self._w1b) if fresh else None
+        SW = None
         for n_chunk, (s, e) in enumerate(self.bounds):
             c = self._chunk(s, e)
             if fresh:
@@ -170,11 +184,36 @@ class TwoLayerSums:
                     torch.mm(Wp, WpT, out=Gp)
                 else:
                     Gp.addmm_(Wp, WpT)
+            if c.E is not None:
+                SW = c.W @ c.E if SW is None else SW + c.W @ c.E
         if fresh and self.keep:
             self.state = p.detach().clone()
         A, grad = self._assemble(p) if O > 1 else self._assemble_one_output(p)
         k = self.nu + self.nz    # the rows of r
-        return A, grad, float(self._G_rr if O == 1 else self.G[k:, k:].diagonal().sum())
+        sse = float(self._G_rr if O == 1 else self.G[k:, k:].diagonal().sum())
+        if SW is None:
+            return A, grad, sse, None, None
+        return (A, grad, sse, *self._drive_sums(p, SW))
+
+    def _drive_sums(self, p: torch.Tensor, SW: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """S (P, K, O) and R (K, O) from SW = W E (height, K): J's row for output a is
+        [W_2[a, k] U; e_a (x) z] (module docstring), so its per-drive sums are those of W's rows
+        times the same factors; R is the r rows of SW."""
+        I, H, O = self.net.sizes
+        nu, nz, K, P = self.nu, self.nz, self.K, self.net.n_params
+        Kd = SW.shape[1]
+        R = SW[nu + nz:nu + nz + O].T.contiguous()
+        if O == 1:       # v as _assemble_one_output left it: W_2[0, k(row)] on the U rows, 1 on Z
+            S = p.new_zeros((P, Kd, 1))
+            S[:K, :, 0] = self._v[:, None] * SW[:K]
+            return S, R
+        W2, _ = self._output_weights(p)
+        W2u = W2.T.index_select(0, self._unit)                       # (nu, O)
+        Sk = p.new_zeros((K + 1, Kd, O))
+        for a in range(O):
+            Sk[:nu, :, a] = W2u[:, a:a + 1] * SW[:nu]
+            Sk[nu + a * nz:nu + (a + 1) * nz, :, a] = SW[nu:nu + nz]
+        return Sk.index_select(0, self._inv), R
 
     def _assemble_one_output(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """One output: J = [v_U * U; Z]^T row by row, so J^T J = (W W^T) * v v^T on its first K

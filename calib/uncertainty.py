@@ -43,6 +43,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from accelcal.calib import drive_offsets
 from accelcal.calib.network import MLP
 
 #: Relative eigenvalue cut-off of the pseudo-inverse (module docstring).
@@ -125,15 +126,28 @@ def free_net(sizes, skip: bool, clamp: bool) -> MLP:
     return MLP(tuple(int(s) for s in sizes), skip=bool(skip), clamp=bool(clamp))
 
 
-def network_cov(net: MLP, p: np.ndarray, Z: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, int]:
-    """Cov(p) = (J^T W J)^+ over the normalized training inputs ``Z``; and its rank."""
+def network_cov(net: MLP, p: np.ndarray, Z: np.ndarray, sigma: np.ndarray,
+                groups: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """Cov(p) = (J^T W J)^+ over the normalized training inputs ``Z``; and its rank. With per-drive
+    offsets (``groups``, the rows' power-up labels) J is the projected M J of
+    :mod:`accelcal.calib.drive_offsets` (eq. 2): the map's parameters given free offsets."""
     P = net.n_params
     A = np.zeros((P, P))
     w = 1.0 / np.maximum(np.asarray(sigma, dtype=np.float64), 1e-300)
+    K = 0 if groups is None else int(groups.max()) + 1
+    S = np.zeros((P, K, net.n_out))
+    s = 0
     for G in _jacobians(net, p, Z):
+        c = G.shape[1]
         for j in range(net.n_out):
             Gj = G[:, :, j] * w[j]
             A += Gj @ Gj.T
+            if K:
+                np.add.at(S[:, :, j].T, groups[s:s + c], Gj.T)
+        s += c
+    if K:
+        n_d = torch.as_tensor(np.bincount(groups, minlength=K).astype(np.float64))
+        A = drive_offsets.project_sums(torch.as_tensor(A), None, None, torch.as_tensor(S), None, n_d)[0].numpy()
     return _pinv_spd(A)
 
 
@@ -170,6 +184,41 @@ def linear_std(raw3: np.ndarray, cov: np.ndarray, sigma: np.ndarray) -> np.ndarr
     A = design(raw3)
     var = np.stack([np.einsum("np,pq,nq->n", A, cov[j], A) for j in range(len(sigma))], axis=1)
     return np.sqrt(np.maximum(var + np.asarray(sigma) ** 2, 0.0))
+
+
+def offset_map_var(model, X: np.ndarray, lab: np.ndarray, sigma: np.ndarray, raw3=None) -> np.ndarray:
+    """(K, n_out): the variance the map's parameter error gives the fitted per-drive offsets
+    o_d = mean_d(t - y) - mean_e mean_e(t - y) (:mod:`accelcal.calib.drive_offsets`): to first order
+    c_d^T Cov(p) c_d with c_d = mean_d dy/dp - mean_e mean_e dy/dp (the delta method, Seber & Wild
+    eq. 5.3) and Cov(p) that of the fit with free offsets (the projected J). On an axis the drives
+    barely excite, the scale and the offsets trade places (their regressors' drive means differ by
+    the turn-on biases themselves): this is what says so. ``X``: the model's raw inputs of the training
+    rows; ``sigma`` (n_out,) m/s^2: the residual std, inflated for correlation in time."""
+    K = int(lab.max()) + 1
+    n_d = np.bincount(lab, minlength=K).astype(np.float64)
+    if model.kind == "linear":
+        cov, _ = linear_cov(drive_offsets.within(raw3, lab), sigma)          # (n_out, 4, 4)
+        A = design(raw3)
+        mean = np.stack([A[lab == d].mean(0) for d in range(K)])            # (K, 4)
+        c = mean - mean.mean(0)
+        var = np.einsum("kp,jpq,kq->kj", c, cov, c)
+    else:
+        scale = 0.5 * (model.y_norm.hi - model.y_norm.lo)
+        net = free_net(model.sizes, model.skip, model.clamp)
+        Z = model.x_norm.forward(X)
+        cov, _ = network_cov(net, model.params, Z, sigma / scale, lab)
+        sums = np.zeros((net.n_params, K, net.n_out))
+        s = 0
+        for G in _jacobians(net, model.params, Z):
+            for j in range(net.n_out):
+                np.add.at(sums[:, :, j].T, lab[s:s + G.shape[1]], G[:, :, j].T)
+            s += G.shape[1]
+        mean = sums / n_d[None, :, None]
+        c = mean - mean.mean(1, keepdims=True)
+        var = np.einsum("pkj,pq,qkj->kj", c, cov, c) * scale[None, :] ** 2
+    for a in (model.offset_only or {}):     # a constant there: no map to be wrong
+        var[:, model.axes.index(a)] = 0.0
+    return np.maximum(var, 0.0)
 
 
 def coverage(truth: np.ndarray, pred: np.ndarray, std: np.ndarray, k: float = 2.0) -> np.ndarray:
@@ -210,11 +259,11 @@ def fit_model(model, ctx, train_parts, val_parts, train, between_prior=None) -> 
     within = np.asarray(info["within_std"], dtype=np.float64)
     if model.kind == "linear":
         model.unc_sigma = sigma
-        model.unc_cov, rank = linear_cov(ctx.raw3(), within)
+        model.unc_cov, rank = linear_cov(ctx.within(ctx.raw3()), within)
     else:
         scale = 0.5 * (model.y_norm.hi - model.y_norm.lo)
         model.unc_sigma = sigma / scale
         net = free_net(model.sizes, model.skip, model.clamp)
         Z = ctx.train.X.detach().cpu().numpy()
-        model.unc_cov, rank = network_cov(net, model.params, Z, within / scale)
+        model.unc_cov, rank = network_cov(net, model.params, Z, within / scale, ctx.groups)
     model.info["uncertainty"] = {"from": source, "rank": rank, "sigma": sigma.tolist(), **info}

@@ -117,6 +117,10 @@ def add_arguments(p):
     p.add_argument("--gravity", default="auto", metavar="auto|G",
                    help="local g in m/s^2 for the online estimators' |f| = g: auto (default) reads the simulated "
                         "world's from the drive metadata, else the standard 9.80665")
+    p.add_argument("--no-drive-offsets", action="store_true",
+                   help="fit the training drives pooled, without one offset per power-up (by default every "
+                        "trainer fits one per training drive beside the map, so that the map learns the unit "
+                        "and not the differences between the drives' turn-on biases)")
     p.add_argument("--plot-regression", metavar="FILE.png", default=None,
                    help="plot every trainer's test output vs the truth per axis with the least-squares line "
                         "and R (MATLAB plotregression); the JSON gets the slopes, intercepts and R under "
@@ -215,7 +219,8 @@ def run(args):
     reports = [calibrate(train, trainers=args.trainer, reference=args.reference, features=args.features,
                          axes=args.axes, test=test, seed=s, device=args.device, hidden=hidden, options=options,
                          floor=oracle_floor, timing=args.timing, allow_other_unit=args.allow_other_unit,
-                         turn_on_sigma=turn_on, online=args.online, gravity=gravity)
+                         turn_on_sigma=turn_on, online=args.online, gravity=gravity,
+                         drive_offsets=not args.no_drive_offsets)
                for s in seeds]
     report = reports[0]   # the first seed's: its model is saved, plotted and recorded
     summary = aggregate(reports, [{"seed": s} for s in seeds])
@@ -239,11 +244,34 @@ def run(args):
                                    split=split_spans(shown, report.info, test_drive=bool(test)))
         out["rerun"] = {"path": rec["path"], "rrd_bytes": rec["rrd_bytes"]}
     out["table"] = report.table() if len(seeds) == 1 else summary.table()
+    out["offsets_table"] = offsets_table(report.info.get("offsets"))
     return out
+
+
+def offsets_table(offsets: dict | None) -> str | None:
+    """The first trainer's fitted per-power-up offsets as a turn-on estimate in mg, with its std and,
+    for simulated drives, the true turn-on (both less their mean over the power-ups)."""
+    if not offsets:
+        return None
+    name, fit = next(iter(offsets.items()))
+    mg = 1e3 / 9.80665
+    lines = [f"per-drive offsets ({name}; turn-on less the mean over the {len(fit['rows'])} power-ups, mg):"]
+    true = fit.get("turn_on_true")
+    for d, drive in enumerate(fit["drives"]):
+        cells = []
+        for k, a in enumerate(fit["axes"]):
+            cell = f"{a} {fit['turn_on_est'][d][k] * mg:+7.2f} +/- {fit['offset_std'][d][k] * mg:.2f}"
+            if true is not None:
+                cell += f" (true {true[d][k] * mg:+7.2f})"
+            cells.append(cell)
+        lines.append(f"  {drive}: " + "   ".join(cells))
+    return "\n".join(lines)
 
 
 def render(result):
     lines = [result["table"]]
+    if result.get("offsets_table"):
+        lines.append(result["offsets_table"])
     if result.get("saved"):
         lines.append(f"saved {result['saved']['trainer']} model to {result['saved']['path']}")
     if result.get("plot"):

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 from accelcal.calib.api import calibrate
-from accelcal.calib.report import CalibrationReport, floor_ratio
+from accelcal.calib.report import CalibrationReport, floor_ratio, protocol_ratio
 from accelcal.core.errors import BadInput
 from accelcal.evaluate.stats import fmt, summarize, win_rate
 
@@ -64,7 +64,8 @@ def aggregate(reports: Sequence[CalibrationReport], labels: Sequence[dict] | Non
     ``scored_against``, ...); ``rmse_mean``,
     ``rmse_std``, ``rmse_ci95``, ``rmse_min``, ``rmse_max``, ``n``; the mean over repeats of every key
     of :data:`MEAN_KEYS` the rows have (under its own name, so a reader of ``rmse`` gets the mean; with
-    one repeat, the value itself); ``rmse_over_ff`` (summary of rmse / floor_filtered); ``stop_reason``
+    one repeat, the value itself); ``rmse_over_ff`` (summary of rmse / floor_filtered); ``rmse_over_fp``
+    (of rmse / the protocol's floor, :func:`accelcal.calib.report.protocol_ratio`); ``stop_reason``
     (the most common) and ``stop_reasons`` (counts); ``unexcited`` (the axis is unexcited in every
     repeat) and ``unexcited_n`` (in how many). ``wins``: ``reference_trainer`` (when present, else the
     first trainer) against every other trainer over (repeat, excited axis) pairs.
@@ -100,6 +101,7 @@ def _summary_row(rows: Sequence[dict]) -> dict:
             out[k] = first[k] if len(rows) == 1 else summarize([r.get(k) for r in rows])["mean"]
     out["raw_rmse_ci95"] = summarize([r.get("raw_rmse") for r in rows])["ci95"]
     out["rmse_over_ff"] = summarize([floor_ratio(r) for r in rows])
+    out["rmse_over_fp"] = summarize([protocol_ratio(r) for r in rows])
     stops = Counter(r.get("stop_reason") for r in rows)
     out["stop_reason"] = stops.most_common(1)[0][0]
     out["stop_reasons"] = {str(k): v for k, v in stops.items()}
@@ -138,11 +140,13 @@ def repeat_table(rows: Sequence[dict], wins: dict, labels: Sequence | None = Non
     lines = [f"repeats: {n}" + (f" ({', '.join(str(x) for x in labels)})" if labels else "")
              + f"   scored against: {rows[0].get('scored_against') if rows else '-'}   "
              "(m/s^2; mean +/- 95 % CI over the repeats)"]
-    head = (f"{'trainer':<8} {'axis':<4} {'rmse':>19} {'raw':>19} {'floor_st':>9} {'rmse/ff':>15} "
+    head = (f"{'trainer':<8} {'axis':<4} {'rmse':>19} {'raw':>19} {'floor_st':>9} {'rmse/fp':>15} {'rmse/ff':>15} "
             f"{'truth_rms':>9} {'cov2s':>6} {'ooe%':>6} {'iters':>7}  stop")
     lines.append(head)
     lines.insert(1, "cov2s: fraction of the test truth inside the prediction +/- 2 sigma; ooe%: test rows outside "
                     "the training envelope (means over the repeats)")
+    lines.insert(2, "rmse/fp: over the protocol's floor (floor_blind offline: what earlier power-ups allow; "
+                    "floor_static with an online estimate); rmse/ff: over floor_filtered")
 
     def g(v, w):
         return f"{'-':>{w}}" if v is None else f"{v:>{w}.3g}"
@@ -152,7 +156,7 @@ def repeat_table(rows: Sequence[dict], wins: dict, labels: Sequence | None = Non
                                                          if r.get("unexcited_n") else "")
         lines.append(f"{r['trainer']:<8} {r['axis']:<4} {fmt(_spread(r, 'rmse')):>19} "
                      f"{fmt({'mean': r.get('raw_rmse'), 'ci95': r.get('raw_rmse_ci95')}):>19} {g(r.get('floor_static'), 9)} "
-                     f"{fmt(r['rmse_over_ff'], 2):>15} {g(r.get('truth_rms'), 9)} {g(r.get('coverage_2sigma'), 6)} "
+                     f"{fmt(r.get('rmse_over_fp') or {}, 2):>15} {fmt(r['rmse_over_ff'], 2):>15} {g(r.get('truth_rms'), 9)} {g(r.get('coverage_2sigma'), 6)} "
                      f"{g(r.get('out_of_envelope_pct'), 6)} "
                      f"{g(r.get('iterations'), 7)}  {r.get('stop_reason') or ''}{flag}")
     if any(r.get("unexcited") or r.get("unexcited_n") for r in rows):
