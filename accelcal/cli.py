@@ -24,6 +24,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import argparse
 import importlib
 import json
+import math
 import sys
 import traceback
 
@@ -32,7 +33,7 @@ from accelcal.core import progress
 from accelcal.core.errors import BadInput
 
 COMMANDS = ("demo", "drive", "calibrate", "apply", "paper", "allan", "stress", "view",
-            "scenarios", "sensors", "drives", "import")
+            "scenarios", "sensors", "sweeps", "drives", "import")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -79,8 +80,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _finite(obj):
+    """``obj`` with every non-finite float (NaN, inf: JSON has none) as None, recursively."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if hasattr(obj, "item") and getattr(obj, "ndim", 1) == 0:     # a numpy scalar
+        return _finite(obj.item())
+    if hasattr(obj, "tolist"):
+        return _finite(obj.tolist())
+    return obj
+
+
 def _to_json(obj) -> str:
-    return json.dumps(obj, allow_nan=False, default=lambda o: o.item() if hasattr(o, "item") else str(o))
+    return json.dumps(_finite(obj), allow_nan=False, default=str)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -131,13 +147,19 @@ def main(argv: list[str] | None = None) -> int:
             sys.stdout.write(_to_json(result) + "\n")
         else:
             render = getattr(mod, "render", None)
-            text = render(result) if render else json.dumps(result, indent=2, default=str)
+            text = render(result) if render else json.dumps(_finite(result), indent=2, default=str)
             if text:
                 print(text)
         sys.stdout.flush()
     except BrokenPipeError:  # `accelcal ... | head`: the reader left; not an error of ours
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
+    except Exception as exc:  # the work is done and written; only printing its result failed
+        if os.environ.get("ACCELCAL_DEBUG"):
+            traceback.print_exc()
+        print(f"accelcal {args.command}: internal error while printing the result: {type(exc).__name__}: {exc} "
+              "(set ACCELCAL_DEBUG=1 for a traceback)", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -58,8 +58,8 @@ from accelcal.calib.lsq import Problem
 from accelcal.calib.model import CalibrationModel
 from accelcal.calib.network import MLP, init_output_lsq, init_weights
 from accelcal.calib.protocol import (DEFAULT_FRACTIONS, FRACTIONS_WITH_TEST, Columns, Part, check_columns, concat,
-                                     drive_name, make_parts, parse_axes, rates_differ, sample_rate, truth_columns,
-                                     unit_of)
+                                     drive_name, make_parts, masked_rows, parse_axes, rates_differ, sample_rate,
+                                     truth_columns, unit_of)
 from accelcal.calib.registry import TRAINERS, parse_trainers
 from accelcal.calib.signals import STANDARD_GRAVITY
 from accelcal.calib.report import FLOOR_KEYS, NEGLIGIBLE, OPTIONAL_FLOOR_KEYS, CalibrationReport, Floor
@@ -86,7 +86,8 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
               p0: torch.Tensor | None = None, skip: bool | None = None,
               floor: Floor | None = None, timing: str = "band", allow_other_unit: bool = False,
               with_uncertainty: bool = True, turn_on_sigma=None, online: str = "none",
-              gravity: float = STANDARD_GRAVITY, drive_offsets: bool = True) -> CalibrationReport:
+              gravity: float = STANDARD_GRAVITY, drive_offsets: bool = True,
+              allow_same_drive: bool = False) -> CalibrationReport:
     """Train the requested calibrators on ``train`` drives and evaluate them on test data.
 
     Parameters
@@ -153,6 +154,10 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
         row by row; the rows' band then carries the estimator's sigma. Needs ``turn_on_sigma`` (the
         estimator's prior) and a model with uncertainty; rows ``online``, ``info["online"]``.
     gravity : local g in m/s^2 (the online estimators' |f| = g); the standard 9.80665 by default.
+    allow_same_drive : accept a ``test`` drive that is (or overlaps in time) a training drive: the same
+        file, the same simulated drive (unit, scenario, seed and power-up), or a recording with the same
+        first samples; a later block of the same drive (a chronological split) is not refused. Off by default (a BadInput on ``--test`` names both): its score is of rows the fit has
+        seen. When allowed, every row says so (``same_drive``).
     drive_offsets : fit one offset per training power-up beside the map (default on;
         :mod:`accelcal.calib.drive_offsets`): every trainer then learns the unit, not the differences
         between the training drives' turn-on biases; the map's constant is the equal-weight mean over
@@ -192,6 +197,7 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
     fr = fractions or (FRACTIONS_WITH_TEST if test else DEFAULT_FRACTIONS)
     rate = _training_rate(train)
     units = _check_units(train, test or [], allow_other_unit)
+    same = _same_drives(train, test or [], allow_same_drive)
     blocks = _cut(train, test, spec, columns, axes, fr)
     if skip is None:
         skip = True
@@ -250,9 +256,14 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
             r[k] = None if found is None or found.get(k) is None else found[k][axes.index(r["axis"])]
         r["raw_beats_floor_blind"] = (None if r["floor_blind"] is None or r["raw_rmse"] is None
                                       else bool(r["raw_rmse"] < r["floor_blind"]))
+        # below the best non-causal linear filter of the TRUE parameters: the calibrator has learned
+        # the drive's signal (a manoeuvre's few acceleration levels), not the sensor
+        ff = r["floor_filtered"]
+        r["beats_floor"] = None if ff is None or not ff > NEGLIGIBLE else bool(r["rmse"] < ff)
     _excitation(rows, blocks, axes)
     for r in rows:
         r["train_unexcited"] = bool(offsets and r["axis"] in offsets)
+        r["same_drive"] = bool(same)
     tr, va, te = blocks.tr, blocks.va, blocks.te
     info = {"n_train": len(tr["t"]), "n_val": len(va["t"]), "n_test": len(te["t"]), "fractions": list(fr),
             "network": list(net.sizes), "skip": net.skip, "n_params": net.n_params, "seed": int(seed),
@@ -261,6 +272,9 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
             "truth_columns": list(columns.truth), "target_columns": list(columns.target),
             "truth_note": columns.note, "sample_rate_hz": rate,
             "units": [list(u) for u in units], "allow_other_unit": bool(allow_other_unit),
+            "same_drive": [list(p) for p in same],
+            "masked_rows": {drive_name(d, i): masked_rows(d, spec.max_delay)
+                            for i, d in enumerate([*train, *(test or [])]) if masked_rows(d, spec.max_delay)},
             "envelope_extension": extension is not None and not net.skip,
             "train_unexcited": "".join(sorted(offsets or {})),
             "turn_on_sigma": None if turn_on is None else turn_on.tolist(),
@@ -304,9 +318,12 @@ def _check_sizes(net: MLP, chosen: Sequence[Trainer], blocks: _Blocks, train) ->
     # a linear calibration has 4 coefficients per output (3 axes and an offset)
     need = net.n_params if any(t.shared_network for t in chosen) else 4 * n_out
     if n_train * n_out < need:
+        left = sum(masked_rows(d, 0) for d in train)
+        why = (f"; {left} rows were left out because a raw axis sits at its rail (clipped: the part's range is "
+               "too small for the drive)" if left else "")
         raise BadInput(f"{n_train} training samples x {n_out} outputs are too few for the "
                        f"{net.n_params} parameters of a {net.sizes} network (need at least as many residuals "
-                       "as parameters)", source=drive_name(train[0], 0), field="rows")
+                       f"as parameters){why}", source=drive_name(train[0], 0), field="rows")
     if len(blocks.te["t"]) == 0:
         raise BadInput("the test block is empty (drive too short); give --test DRIVE or a longer drive",
                        source=drive_name(train[0], 0), field="rows")
@@ -421,6 +438,38 @@ def _check_units(train, test, allow_other_unit: bool) -> list[tuple[str, int]]:
     return units
 
 
+def _identity(drive) -> tuple:
+    """What makes two drives the same drive: a simulated drive's seeds (unit, scenario key, seed,
+    power-up: the same noise and turn-on, whatever the duration), a recording's first samples."""
+    seeds = (getattr(drive, "meta", None) or {}).get("seeds")
+    if isinstance(seeds, dict) and "power_up" in seeds:
+        return ("sim", seeds.get("unit_seed"), seeds.get("scenario"), seeds.get("seed"), seeds.get("power_up"))
+    head = [np.asarray(drive[c], dtype=np.float64)[:64].tobytes() for c in ("t", "a_raw_x", "a_raw_y", "a_raw_z")
+            if c in drive]
+    return ("data", *head)
+
+
+def _same_drives(train, test, allow: bool) -> list[tuple[int, int]]:
+    """(test index, training index) of every test drive that is a training drive; BadInput unless allowed."""
+    out = []
+    ids = [_identity(d) for d in train]
+    for j, d in enumerate(test):
+        for i, t in enumerate(train):
+            same_file = (getattr(d, "path", None) is not None and getattr(t, "path", None) is not None
+                         and Path(d.path).resolve() == Path(t.path).resolve())
+            # a later block of the same drive (a chronological split) is not the same rows
+            overlap = float(d["t"][0]) <= float(t["t"][-1]) and float(t["t"][0]) <= float(d["t"][-1])
+            if (same_file or _identity(d) == ids[i]) and overlap:
+                if not allow:
+                    raise BadInput(f"test drive {drive_name(d, j)} is the training drive {drive_name(t, i)} (the same "
+                                   "unit, scenario, seed and power-up, or the same samples): its score would be of rows "
+                                   "the fit has seen. Test on another drive (e.g. --seed N+1), or pass "
+                                   "--allow-same-drive to score it anyway (every row then says same_drive)",
+                                   source=drive_name(d, j), field="--test")
+                out.append((j, i))
+    return out
+
+
 def _test_outputs(model: CalibrationModel, blocks: _Blocks):
     """Predictions, predictive std (None without) and envelope summary (None without) on the test rows."""
     X = np.concatenate([model.inputs(d)[p.rows] for d, p in zip(blocks.test_drives, blocks.test_parts)], axis=0)
@@ -476,9 +525,19 @@ def _raw3(drives, train_parts: Sequence[Part]) -> np.ndarray:
     return np.concatenate(out, axis=0)
 
 
+def _runs(rows) -> list[slice]:
+    """``rows`` (a slice, or row indices where some were left out) as contiguous slices: the floors'
+    filters run over contiguous rows."""
+    if isinstance(rows, slice):
+        return [rows]
+    rows = np.asarray(rows)
+    cut = np.flatnonzero(np.diff(rows) != 1) + 1
+    return [slice(int(r[0]), int(r[-1]) + 1) for r in np.split(rows, cut) if len(r)]
+
+
 def _floors(floor: Floor, blocks: _Blocks, columns: Columns, train) -> dict | None:
     """The hook's floors over the test rows (one float per calibrated axis), or None if it has none."""
-    keep = [(d, p.rows) for d, p in zip(blocks.test_drives, blocks.test_parts) if len(p.t)]
+    keep = [(d, sl) for d, p in zip(blocks.test_drives, blocks.test_parts) if len(p.t) for sl in _runs(p.rows)]
     if not keep:
         return None
     found = floor([d for d, _ in keep], [r for _, r in keep], list(columns.truth), train=train)

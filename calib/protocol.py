@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from accelcal.core.errors import BadInput
+from accelcal.core.quality import usable_rows as _usable
 from accelcal.core.vocab import AXES, REFERENCES, TIMINGS
 
 DEFAULT_FRACTIONS = (0.70, 0.15, 0.15)
@@ -147,7 +148,7 @@ class Part:
     raw: np.ndarray        # (n, n_out) raw accelerometer of the calibrated axes
     t: np.ndarray          # (n,) time
     drive: int             # index into the drive list
-    rows: slice            # rows of that drive
+    rows: slice | np.ndarray   # rows of that drive (a slice, or their indices where some are left out)
 
 
 def check_columns(drive, columns, *, where: str) -> None:
@@ -184,13 +185,43 @@ def make_parts(drive, i: int, spec, columns: Columns, axes: tuple[str, ...], fra
     E = np.stack([np.asarray(drive[c], dtype=np.float64) for c in columns.truth], axis=1)
     R = np.stack([np.asarray(drive[c], dtype=np.float64) for c in raw_cols], axis=1)
     t = np.asarray(drive["t"], dtype=np.float64)
+    usable = usable_rows(drive, spec.max_delay, [*spec.required_columns(drive), *raw_cols])
     out = []
     for k, sl in enumerate(blocks(drive.n, fractions)):
         if k == 0 and skip_warmup and spec.max_delay:
             # the first rows have padded (not real) delayed inputs: do not train on them
             sl = slice(min(sl.start + spec.max_delay, sl.stop), sl.stop)
+        if usable is not None:
+            # rows whose delayed inputs span a gap, or whose raw axes sit at their rail, are left out
+            sl = sl.start + np.flatnonzero(usable[sl])
         out.append(Part(X[sl], T[sl], E[sl], R[sl], t[sl], i, sl))
     return tuple(out)
+
+
+def usable_rows(drive, max_delay: int, columns=("a_raw_x", "a_raw_y", "a_raw_z")) -> np.ndarray | None:
+    """None when every row is usable, else the boolean mask of :func:`accelcal.core.quality.usable_rows`:
+    no gap among a row's delayed inputs, none of the raw ``columns`` clipped at its rail (the part's
+    range from a simulated drive's sensor spec, else the channel's own largest |value|)."""
+    chans = [c for c in dict.fromkeys(columns) if c.startswith("a_raw_")]
+    ok = _usable(drive.columns, max_delay, chans, rail=_rail(drive))
+    return None if ok.all() else ok
+
+
+def _rail(drive) -> float | None:
+    """The simulated part's range in m/s^2 (its output is clipped there; inf for a part simulated without
+    saturation), None for a recording."""
+    spec = (((getattr(drive, "meta", None) or {}).get("sensor") or {}).get("spec") or {})
+    out = spec.get("output") if isinstance(spec, dict) else None
+    g = (out or {}).get("range_g") if isinstance(out, dict) else None
+    if not isinstance(g, (int, float)):
+        return None
+    return float(g) * 9.80665 if out.get("saturation", True) else float("inf")
+
+
+def masked_rows(drive, max_delay: int, columns=("a_raw_x", "a_raw_y", "a_raw_z")) -> int:
+    """How many rows of ``drive`` :func:`usable_rows` leaves out."""
+    ok = usable_rows(drive, max_delay, columns)
+    return 0 if ok is None else int((~ok).sum())
 
 
 def concat(parts: list[Part]) -> dict[str, np.ndarray]:

@@ -94,6 +94,17 @@ class CalibrationReport:
         if self.info.get("train_unexcited"):
             lines.append(f"OFFSET ONLY on {self.info['train_unexcited']}: the TRAINING target did not move there, "
                          "so only the offset is calibrated (train on a drive that excites it)")
+        if self.info.get("masked_rows"):
+            left = ", ".join(f"{k}: {v}" for k, v in self.info["masked_rows"].items())
+            lines.append(f"LEFT OUT rows whose delayed inputs span a gap in t or whose raw axes sit at their rail "
+                         f"(clipped): {left}")
+        if any(r.get("same_drive") for r in self.rows):
+            lines.append("SAME DRIVE: the test drive is a training drive (--allow-same-drive): these are rows the fit "
+                         "has seen, not a new drive")
+        if any(r.get("beats_floor") for r in self.rows):
+            lines.append("BEATS-FLOOR: below floor_fi, which the unit's true parameters and the best linear filter "
+                         "reach: the calibrator learned the drive's signal (its few acceleration levels), not the "
+                         "sensor; test on a drive that excites more")
         if any(r.get("raw_beats_floor_blind") for r in self.rows):
             lines.append("RAW<BLIND: the raw output beats floor_bl there: the unit's fixed offset is smaller than "
                          "its turn-on change, and no calibration from the training power-ups can beat raw")
@@ -120,7 +131,8 @@ class CalibrationReport:
                          f"{g(r.get('sigma_mean'), 8)} {f(r.get('coverage_2sigma'), 6, 3)}  "
                          f"{r.get('stop_reason') or ''}{'  UNEXCITED' if r.get('unexcited') else ''}"
                          f"{'  OFFSET-ONLY' if r.get('train_unexcited') else ''}"
-                         f"{'  RAW<BLIND' if r.get('raw_beats_floor_blind') else ''}")
+                         f"{'  RAW<BLIND' if r.get('raw_beats_floor_blind') else ''}"
+                         f"{'  BEATS-FLOOR' if r.get('beats_floor') else ''}")
         return "\n".join(lines)
 
     def plot(self, path, *, max_points: int = 4000) -> None:

@@ -39,6 +39,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -179,6 +180,46 @@ def truth_for(ref: ReferencePath, mode: str, *, physics_hz: float = 1000.0, vehi
     return _truth.Truth.from_arrays(arrays, meta)
 
 
+#: peak memory of one drive per physics step (measured: a 200 s and an 800 s `brake` drive at 1000 Hz
+#: peaked at 263 and 536 MB resident, 455 bytes per step; rounded up)
+BYTES_PER_PHYSICS_STEP = 500
+
+
+def check_memory(duration: float, physics_hz: float) -> None:
+    """BadInput on ``--duration`` when one drive would need more than 80 % of this machine's memory:
+    found before the work, not as a MemoryError after minutes of it."""
+    need = float(duration) * float(physics_hz) * BYTES_PER_PHYSICS_STEP
+    try:
+        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return
+    if need > 0.8 * have:
+        raise BadInput(f"a {duration:g} s drive at {physics_hz:g} Hz physics needs about {need / 2 ** 30:.0f} GiB "
+                       f"(about {BYTES_PER_PHYSICS_STEP} bytes per physics step), this machine has "
+                       f"{have / 2 ** 30:.0f} GiB: make shorter drives (at most about "
+                       f"{0.8 * have / (physics_hz * BYTES_PER_PHYSICS_STEP):.0f} s here)", field="--duration")
+
+
+def drive_key(name: str, ref: ReferencePath) -> str:
+    """The name the seed tree (:mod:`accelcal.sim.seeds`) keys a drive's noise, temperature and default
+    power-up by: the scenario's name where the path is that of the shipped scenario of that name (so
+    every shipped drive keeps its bytes), else the name plus the scenario's fingerprint (another driver
+    style, road or any override of the spec) or a hash of the path itself (a trajectory file): two
+    different drives never share noise or power-up unless asked (``power_up=``). Sensor overrides are
+    left out on purpose: a sweep's sensor variants of one drive share its noise (common random numbers,
+    so that their differences are the variant's)."""
+    meta = ref.meta if isinstance(ref.meta, dict) else {}
+    fp = meta.get("scenario_fingerprint")
+    if fp is None:
+        blob = b"".join(np.ascontiguousarray(a, dtype=np.float64).tobytes() for a in (ref.t, ref.x, ref.y))
+        return f"{name}#path-{hashlib.sha256(blob).hexdigest()[:16]}"
+    try:
+        shipped = _scenario.fingerprint(_scenario.load_scenario(name))
+    except BadInput:
+        shipped = None
+    return name if fp == shipped else f"{name}#{str(fp)[:16]}"
+
+
 def generate_drive(scenario: str | ReferencePath, *, sensor: str = "automotive", truth: str = "kinematic",
                    duration: float | None = None, seed: int = 0, unit_seed: int | None = None,
                    power_up: int | None = None, sensor_overrides: dict | None = None, ppr: int = 200,
@@ -202,6 +243,8 @@ def generate_drive(scenario: str | ReferencePath, *, sensor: str = "automotive",
     if duration is not None and not (isinstance(duration, (int, float)) and math.isfinite(duration)
                                      and duration > 0):
         raise BadInput(f"duration {duration!r} must be a positive number of seconds", field="--duration")
+    if duration is not None:
+        check_memory(duration, physics_hz)
     veh = _vehicle.load(vehicle)
     enc = encoder or _encoder.EncoderSpec(ppr=ppr, radius=veh.params.wheel_radius)
     enc.validate()
@@ -210,7 +253,8 @@ def generate_drive(scenario: str | ReferencePath, *, sensor: str = "automotive",
     tr = truth_for(ref, truth, physics_hz=physics_hz, vehicle=veh, cache=cache)
 
     ref_meta = ref.meta if isinstance(ref.meta, dict) else {}
-    name = str(ref_meta.get("scenario", scenario if isinstance(scenario, str) else "custom"))
+    scenario_name = str(ref_meta.get("scenario", scenario if isinstance(scenario, str) else "custom"))
+    name = drive_key(scenario_name, ref)
     if power_up is None:
         power_up = _seeds.default_power_up(name, seed)
     unit = _sensor_unit.unit_for(spec, unit_seed, power_up)
@@ -253,7 +297,7 @@ def generate_drive(scenario: str | ReferencePath, *, sensor: str = "automotive",
 
     meta = {
         "schema_version": SCHEMA_VERSION, "source": "sim", "software_version": __version__,
-        "scenario": name, "seed": seed, "unit_seed": unit_seed, "power_up": power_up,
+        "scenario": scenario_name, "drive_key": name, "seed": seed, "unit_seed": unit_seed, "power_up": power_up,
         "seeds": _seeds.record(unit_seed, name, seed, power_up), "duration": float(tr.t[-1]),
         "vehicle": veh.meta(), "truth_mode": truth, "physics_hz": float(tr.physics_hz),
         "odr_hz": float(out.fs_out), "sensor": unit.to_dict(),

@@ -8,6 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from accelcal.cli import main
+from accelcal.core.drive import Drive
 from accelcal.calib.synthetic import synthetic_drive
 
 
@@ -49,7 +50,14 @@ def test_calibrate_json_shape_save_apply(files, capsys, tmp_path):
     rc, res2, _ = run_json(capsys, ["apply", str(model), str(files / "test.parquet"), "--out", str(out)])
     assert rc == 0 and res2["rows"] == 1200
     t = pq.read_table(out)
-    assert t.column_names == ["t", "a_cal_x", "a_cal_x_std", "a_raw_x"]   # issue 16: the predictive std
+    # issue 16: the predictive std; issue 23: the drive's own columns and metadata come along, so the
+    # applied file is a drive that view, drives and calibrate read
+    src = pq.read_table(files / "test.parquet")
+    assert t.column_names == [*[c for c in src.column_names if c != "t"], "t", "a_cal_x", "a_cal_x_std"] or \
+        set(t.column_names) == set(src.column_names) | {"a_cal_x", "a_cal_x_std"}
+    applied = Drive.load(out)
+    assert applied.meta["applied"]["model_trainer"] == "lm" and applied.meta["scenario"] == Drive.load(
+        files / "test.parquet").meta["scenario"]
     # apply reproduces the calibrate-time test RMSE on the same rows (the whole test drive)
     assert res2["rmse"]["x"] == pytest.approx(rows[0]["rmse"], rel=1e-9)
 

@@ -98,7 +98,8 @@ def test_floors_never_reach_across_drives(slalom, slalom_other_unit):
     """Two separate test drives: each drive's taps read only its own samples (held at its ends);
     one filter for both. Concatenating the drives in time would change the rows near the seam."""
     rep = calibrate([slalom], trainers="none", axes="xyz", test=[slalom, slalom_other_unit], floor=oracle_floor,
-                    allow_other_unit=True)   # another unit's drive on purpose (issue 16: refused by default)
+                    allow_other_unit=True,    # another unit's drive on purpose (issue 16: refused by default)
+                    allow_same_drive=True)    # and the training drive itself: only the floors are looked at
     w = rep.info["floor"]["taps"]
     static, filtered = brute_floors([(slalom, slice(0, slalom.n)),
                                      (slalom_other_unit, slice(0, slalom_other_unit.n))], "f_band", w)

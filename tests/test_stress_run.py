@@ -68,7 +68,7 @@ def test_failures_are_recorded_and_do_not_stop_the_sweep(tmp_path, capsys):
     md = (out / "summary.md").read_text()
     # issue 16: the default protocol is cross-drive and the groups are per axis (0 seeds scored, 2/2 failed)
     assert md.count("synthetic failure for slalom") == 2 and \
-        "| slalom | `automotive` | cross-drive | x | - | - | - | - | - | 0 | 0 | 2/2 |" in md
+        "| slalom | `automotive` | cross-drive | x | - | - | - | - | - | 0 | 0 | 0 | 2/2 |" in md
 
 
 def test_report_table_matches_an_independent_aggregation(tmp_path):

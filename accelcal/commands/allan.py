@@ -54,6 +54,10 @@ def run(args):
     from accelcal.core.progress import log
     from accelcal.sim.sensor import allan
 
+    from accelcal.core.outputs import Output, check_outputs
+
+    check_outputs([Output("--save", args.save, (".parquet",)), Output("--plot", args.plot, (".png",))],
+                  inputs=[args.file])
     if args.file is not None:
         given = [f"--{k.replace('_', '-')}" for k in _SIM_ONLY if getattr(args, k) is not None] + \
                 (["--set"] if args.set else [])

@@ -1,14 +1,13 @@
 """`accelcal apply`: run a saved calibration model on a drive or recording."""
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from accelcal.core.atomic import atomic_path
-from accelcal.core.errors import BadInput
+from accelcal.core.outputs import Output, check_outputs
 
 from accelcal.calib.online import METHODS as ONLINE_METHODS
 from accelcal.calib.online import check_method
@@ -46,26 +45,39 @@ def run(args):
     from accelcal.calib import metrics
     from accelcal.calib.api import apply, load_drive
     from accelcal.calib.model import CalibrationModel
-    from accelcal.calib.protocol import parse_axes, truth_columns
+    from accelcal.calib.protocol import parse_axes, truth_columns, usable_rows
     from accelcal.calib.uncertainty import coverage
 
+    check_outputs([Output("--out", args.out, (".parquet", ".csv"))], inputs=[args.model, args.data])
     axes = parse_axes(args.axes) if args.axes else None
     model = CalibrationModel.load(args.model, features=args.features, axes=axes)
     out = Path(args.out)
-    if out.suffix.lower() not in (".parquet", ".csv"):
-        raise BadInput(f"output extension {out.suffix!r} is not .parquet or .csv", field="--out")
     check_method(args.online)
     drive = load_drive(args.data, args.map)
     gravity = parse_gravity(args.gravity, [drive])
     # checks columns, the sample rate and the online state: nothing is written before
     cols = apply(model, drive, online=args.online, gravity=gravity)
     env = model.envelope(drive)
-    for a in model.axes:
-        if f"a_raw_{a}" in drive:
-            cols[f"a_raw_{a}"] = np.asarray(drive[f"a_raw_{a}"], dtype=np.float64)
-    _write(out, cols, model)
+    # rows the model cannot calibrate (delayed inputs across a gap in t, a raw axis at its rail) are
+    # left out of the written file, with every column of theirs, and counted
+    ok = usable_rows(drive, model.spec.max_delay if model.kind == "mlp" else 0)
+    if ok is not None:
+        drive = type(drive)({k: np.asarray(v)[ok] for k, v in drive.columns.items()}, drive.meta, drive.path)
+        cols = {k: np.asarray(v)[ok] for k, v in cols.items()}
+        print(f"note: {int((~ok).sum())} rows of {args.data} left out: their delayed inputs span a gap in t or a raw "
+              "axis sits at its rail (clipped)", file=sys.stderr)
+    # every written column is finite: a band the model has not got (NaN: an offset-only axis, whose
+    # scale error is unknown) is left out and said so, never written as NaN
+    dropped = [c for c, v in cols.items() if not np.isfinite(v).all()]
+    for c in dropped:
+        del cols[c]
+    if dropped:
+        print(f"note: {', '.join(dropped)} left out: the model has no finite value there (an offset-only axis "
+              "has no band: its scale error is unknown)", file=sys.stderr)
+    _write(out, cols, model, drive)
     result = {"model": str(args.model), "trainer": model.trainer, "data": str(args.data), "out": str(out),
               "rows": int(len(cols["t"])), "axes": "".join(model.axes), "columns": list(cols),
+              "left_out": dropped, "rows_left_out": 0 if ok is None else int((~ok).sum()),
               "out_of_envelope_pct": None if env is None else env["pct"],
               "out_of_envelope_inputs": None if env is None else env["inputs"], "online": args.online}
     if env is not None and env["pct"] > 0:
@@ -82,27 +94,33 @@ def run(args):
         raw = np.stack([np.asarray(drive[f"a_raw_{a}"]) for a in model.axes], axis=1)
         result["rmse"] = dict(zip(model.axes, map(float, metrics.rmse(truth, cal))))
         result["raw_rmse"] = dict(zip(model.axes, map(float, metrics.rmse(truth, raw))))
-        if f"a_cal_{model.axes[0]}_std" in cols:
-            std = np.stack([cols[f"a_cal_{a}_std"] for a in model.axes], axis=1)
-            result["coverage_2sigma"] = dict(zip(model.axes, map(float, coverage(truth, cal, std))))
-            result["sigma_mean"] = dict(zip(model.axes, map(float, std.mean(axis=0))))
+        banded = [a for a in model.axes if f"a_cal_{a}_std" in cols]
+        if banded:
+            k = [model.axes.index(a) for a in banded]
+            std = np.stack([cols[f"a_cal_{a}_std"] for a in banded], axis=1)
+            result["coverage_2sigma"] = dict(zip(banded, map(float, coverage(truth[:, k], cal[:, k], std))))
+            result["sigma_mean"] = dict(zip(banded, map(float, std.mean(axis=0))))
     return result
 
 
-def _write(path, cols, model):
-    # pyarrow with its csv and parquet writers costs 1.07 s to import, not for `accelcal --help`
+def _write(path, cols, model, drive):
+    """The drive's own columns and metadata plus the calibrated ones (``meta["applied"]``: which model),
+    so that `view`, `drives` and `calibrate` read the result as the drive it is; CSV: the columns."""
+    # pyarrow with its csv writer costs 1.07 s to import, not for `accelcal --help`
     import pyarrow as pa
     import pyarrow.csv as pcsv
-    import pyarrow.parquet as pq
 
-    table = pa.table(cols)
-    with atomic_path(path) as tmp:
-        if path.suffix.lower() == ".csv":
-            pcsv.write_csv(table, tmp)
-        else:
-            meta = {"model_trainer": model.trainer, "model_axes": list(model.axes),
-                    "feature_spec": model.feature_spec, "reference": model.reference}
-            pq.write_table(table.replace_schema_metadata({b"accelcal_apply": json.dumps(meta).encode()}), tmp)
+    from accelcal.core.drive import Drive
+
+    columns = {**{k: v for k, v in drive.columns.items() if k not in cols}, **cols}
+    if path.suffix.lower() == ".csv":
+        with atomic_path(path) as tmp:
+            pcsv.write_csv(pa.table(columns), tmp)
+        return
+    meta = {**(drive.meta or {}), "applied": {"model_trainer": model.trainer, "model_axes": list(model.axes),
+                                              "feature_spec": model.feature_spec, "reference": model.reference,
+                                              "columns": list(cols)}}
+    Drive(columns, meta).save(path)
 
 
 def render(r):

@@ -117,6 +117,9 @@ def add_arguments(p):
     p.add_argument("--gravity", default="auto", metavar="auto|G",
                    help="local g in m/s^2 for the online estimators' |f| = g: auto (default) reads the simulated "
                         "world's from the drive metadata, else the standard 9.80665")
+    p.add_argument("--allow-same-drive", action="store_true",
+                   help="accept a --test drive that is a training drive (the same file or simulated drive): "
+                        "refused by default, since its rows are ones the fit has seen; every row then says same_drive")
     p.add_argument("--no-drive-offsets", action="store_true",
                    help="fit the training drives pooled, without one offset per power-up (by default every "
                         "trainer fits one per training drive beside the map, so that the map learns the unit "
@@ -205,9 +208,11 @@ def run(args):
     hidden = parse_hidden(args.hidden)
     seeds = seeds_for(args.repeat, args.seeds, args.seed)
     options = knob_options(args, TRAINERS.values())
-    for flag, path, ext in (("--rerun", args.rerun, ".rrd"), ("--plot-regression", args.plot_regression, ".png")):
-        if path and not str(path).endswith(ext):
-            raise BadInput(f"{path!r} must end in {ext}", field=flag)
+    from accelcal.core.outputs import Output, check_outputs
+
+    check_outputs([Output("--save", args.save, (".npz",)), Output("--plot", args.plot, (".png",)),
+                   Output("--rerun", args.rerun, (".rrd",)), Output("--plot-regression", args.plot_regression, (".png",))],
+                  inputs=[*args.drives, *(args.test or [])])
     check_method(args.online)
     turn_on = parse_turn_on_sigma(args.turn_on_sigma, parse_axes(args.axes))
     train = load_drives(args.drives, args.map)
@@ -220,7 +225,7 @@ def run(args):
                          axes=args.axes, test=test, seed=s, device=args.device, hidden=hidden, options=options,
                          floor=oracle_floor, timing=args.timing, allow_other_unit=args.allow_other_unit,
                          turn_on_sigma=turn_on, online=args.online, gravity=gravity,
-                         drive_offsets=not args.no_drive_offsets)
+                         drive_offsets=not args.no_drive_offsets, allow_same_drive=args.allow_same_drive)
                for s in seeds]
     report = reports[0]   # the first seed's: its model is saved, plotted and recorded
     summary = aggregate(reports, [{"seed": s} for s in seeds])

@@ -76,9 +76,10 @@ def run(args):
     from accelcal.core.errors import BadInput
     from accelcal.core.progress import log
 
+    from accelcal.core.outputs import Output, check_outputs
+
     out = Path(args.out)
-    if out.suffix.lower() != ".parquet":
-        raise BadInput(f"--out {str(out)!r} must end in .parquet", field="--out")
+    check_outputs([Output("--out", out, (".parquet",))], inputs=[args.trajectory])
     lever = _parse_lever(args.lever_arm)
     cfg = vehicle.VehicleConfig(args.vehicle, lever if lever is not None else vehicle.DEFAULT_LEVER_ARM)
     if args.map is not None and args.trajectory is None:

@@ -1,6 +1,8 @@
 """`accelcal drives`: per-drive statistics report."""
 from __future__ import annotations
 
+import sys
+
 HELP = "report what drives exercise: duration, distance, speed/acceleration ranges, excitation, histograms"
 DESCRIPTION = (
     "For each drive file (or every .parquet in a folder): duration, distance, speed, longitudinal and "
@@ -24,8 +26,14 @@ def run(args):
     # numpy and the drive reader (pyarrow) stay out of `accelcal --help`: cli.py imports every command module
     from accelcal.evaluate import drive_stats
 
-    stats = drive_stats.report(args.files)
-    out = {"drives": stats}
+    from accelcal.core.outputs import Output, check_outputs
+
+    check_outputs([Output("--plot", args.plot, (".png",))], inputs=list(args.files))
+    skipped: list = []
+    stats = drive_stats.report(args.files, skipped)
+    for s in skipped:
+        print(f"accelcal drives: skipped {s['path']}: {s['why']}", file=sys.stderr)
+    out = {"drives": stats, "skipped": skipped}
     if args.plot:
         out["plot"] = str(drive_stats.plot(stats, args.plot))
     return out

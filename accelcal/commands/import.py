@@ -18,6 +18,7 @@ ENCODER_KEYS = {"radius": float, "ppr": int, "method": str, "window_s": float, "
 #: largest spread of the sample interval the differentiator accepts, relative to the median
 #: (it assumes uniform sampling: a 1 % jitter changes a 0.5 s Savitzky-Golay window by under one sample)
 MAX_DT_JITTER = 0.01
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
 
 
 def add_arguments(p):
@@ -29,6 +30,13 @@ def add_arguments(p):
                         "(counts per revolution as logged); optional method=savgol|butter2, window_s=, polyorder=, "
                         "cutoff_hz= (accelcal.sim.sensor.encoder.EncoderSpec)")
     p.add_argument("--out", required=True, help="drive file to write (.parquet)")
+    p.add_argument("--time-unit", default=None, choices=sorted(TIME_UNITS),
+                   help="the unit of the time column (default: seconds; a median step of 0.5 or more is refused "
+                        "as milliseconds or microseconds unless this says which)")
+    p.add_argument("--resample", type=float, default=None, metavar="HZ",
+                   help="put the recording on a uniform grid of HZ (linear interpolation; no rows invented across "
+                        "a gap); without it gaps, dropped samples and jitter are reported and kept, and calibrate "
+                        "and apply leave out the rows whose delayed inputs span a gap")
 
 
 def parse_encoder(text: str) -> dict:
@@ -80,11 +88,13 @@ def _derive_a_enc(drive, params: dict, source: str):
 def run(args):
     from accelcal.core.progress import log
 
+    from accelcal.core.outputs import Output, check_outputs
+
     out = Path(args.out)
-    if out.suffix != ".parquet":
-        raise BadInput(f"output {str(out)!r} must end in .parquet", field="--out")
+    check_outputs([Output("--out", out, (".parquet",))], inputs=[args.file])
     params = parse_encoder(args.encoder) if args.encoder is not None else None
     drive = import_table(args.file, args.map)
+    drive, findings = _check_time_and_channels(drive, args)
     if params is not None:
         drive = _derive_a_enc(drive, params, str(args.file))
     elif "enc_counts" in drive.columns and "a_enc" not in drive.columns:
@@ -92,10 +102,46 @@ def run(args):
             "(calibrate --reference encoder trains on a_enc)")
     drive.save(out)
     return {"out": str(out), "rows": drive.n, "duration_s": drive.duration,
-            "columns": sorted(drive.columns), "encoder": drive.meta.get("encoder")}
+            "columns": sorted(drive.columns), "encoder": drive.meta.get("encoder"),
+            "findings": findings.to_dict(), "findings_text": findings.lines(str(args.file)),
+            "resampled": drive.meta.get("resampled"), "odr_hz": drive.meta.get("odr_hz")}
+
+
+def _check_time_and_channels(drive, args):
+    """The time base and the channels checked (:mod:`accelcal.core.quality`): each finding on stderr and in
+    the JSON; what no calibration can use refused; resampled when ``--resample`` asks. The drive records
+    its nominal rate (``odr_hz``: 1 / the median step, or the resampled rate) and its tolerance."""
+    from accelcal.core import quality
+    from accelcal.core.drive import Drive
+    from accelcal.core.progress import log
+    from accelcal.calib.protocol import RATE_RTOL
+
+    where = str(args.file)
+    if args.time_unit is not None:
+        drive.columns["t"] = np.asarray(drive.columns["t"], dtype=np.float64) * TIME_UNITS[args.time_unit]
+    findings = quality.inspect(drive.columns)
+    for line in findings.lines(where):
+        log(f"accelcal import: {line}")
+    if args.time_unit is not None and findings.time["unit_guess"] != "s":
+        findings = quality.Findings({**findings.time, "unit_guess": "s"}, findings.channels)   # as the user says
+    quality.refuse_unusable(findings, where)
+    meta = {**drive.meta, "time_base": findings.time, "rate_tolerance": RATE_RTOL,
+            "odr_hz": findings.time["rate_hz"], "time_unit": args.time_unit or "s"}
+    if args.resample is not None:
+        cols, report = quality.resample(drive.columns, args.resample)
+        log(f"accelcal import: resampled {report['rows_in']} rows to {report['rows_out']} at {report['hz']:g} Hz "
+            f"({report['method']})")
+        meta.update(resampled=report, odr_hz=float(args.resample))
+        drive = Drive(cols, meta, drive.path).validate(where)
+    else:
+        drive = Drive(drive.columns, meta, drive.path)
+    return drive, findings
 
 
 def render(r):
     extra = (f"; a_enc derived from enc_counts (radius {r['encoder']['radius']:g} m, {r['encoder']['ppr']} ppr, "
              f"{r['encoder']['method']})" if r.get("encoder") else "")
-    return f"wrote {r['out']}: {r['rows']} rows, {r['duration_s']:.1f} s, columns {', '.join(r['columns'])}{extra}"
+    head = f"wrote {r['out']}: {r['rows']} rows, {r['duration_s']:.1f} s, columns {', '.join(r['columns'])}{extra}"
+    n = len(r.get("findings_text") or [])
+    return head + (f"\n{n} finding{'s' if n != 1 else ''} on the time base and channels (listed on stderr; "
+                   "`--json` has them per column)" if n else "")

@@ -38,6 +38,9 @@ def run(args):
     from accelcal.core.cache import Cache
     from accelcal.evaluate.paper import parse_seeds, plot_paper, table
 
+    from accelcal.core.outputs import Output, check_outputs
+
+    check_outputs([Output("--plot", args.plot, (".png",))])
     seeds = parse_seeds(args.repeat, args.seeds, args.seed)
     result, reports = table(seeds, reference=args.reference, timing=args.timing, gn_rtol=args.gn_rtol,
                             scenario=args.scenario, duration=args.duration, cache=Cache(),

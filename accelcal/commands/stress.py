@@ -54,9 +54,9 @@ def add_arguments(p):
     p.add_argument("--ray-address", default=None, metavar="ADDR",
                    help="Ray cluster address for --backend ray (default: start a local Ray)")
     p.add_argument("--resume", action="store_true", help="continue a sweep in OUT, skipping finished cells")
-    p.add_argument("--progress", choices=("auto", "bar", "lines"), default="auto",
+    p.add_argument("--progress", choices=("auto", "bar", "lines", "off"), default="auto",
                    help="a progress bar with ETA (default on a terminal) or one summary line per 10 cells "
-                        "(default when stderr is not a terminal)")
+                        "(default when stderr is not a terminal); off: no progress (other log lines stay)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr (errors still go there)")
     p.add_argument("--cache", default=None, metavar="DIR",
                    help="drive cache folder passed to every worker (default $ACCELCAL_CACHE or ~/.cache/accelcal)")

@@ -23,7 +23,9 @@ def add_arguments(p):
                    help="a saved calibration model to apply to the drive (repeatable); its calibrated output, error "
                         "and training record are logged under NAME (default: the file's stem)")
     p.add_argument("--save", metavar="FILE.rrd",
-                   help="where to write the recording (default: DRIVE with .rrd suffix, or DIR/sweep.rrd)")
+                   help="where to write the recording (default: DRIVE with .rrd suffix, or DIR/sweep.rrd, "
+                        "which an existing file of that name blocks unless --force)")
+    p.add_argument("--force", action="store_true", help="replace an existing recording of the default name")
     sink = p.add_mutually_exclusive_group()
     sink.add_argument("--spawn", action="store_true", help="also open the native Rerun viewer on the recording")
     sink.add_argument("--serve", action="store_true",
@@ -84,10 +86,13 @@ def run(args) -> dict:
         v = getattr(args, flag)
         if v is not None and not (1 <= v <= 65535):
             raise BadInput(f"--{flag.replace('_', '-')} is {v}, expected 1..65535", field=f"--{flag.replace('_', '-')}")
-    if args.png and not str(args.png).endswith(".png"):  # checked before anything is written
-        raise BadInput(f"output file {Path(args.png).name!r} must end in .png", field="--png")
-    if args.save and not str(args.save).endswith(".rrd"):
-        raise BadInput(f"output file {Path(args.save).name!r} must end in .rrd", field="--save")
+    from accelcal.core.outputs import Output, check_outputs
+
+    # checked before anything is written; a name the command chooses replaces nothing without --force
+    default = (target / "sweep.rrd") if target.is_dir() else target.with_suffix(".rrd")
+    check_outputs([Output("--png", args.png, (".png",)),
+                   Output("--save", args.save or default, (".rrd",), default=not args.save)],
+                  inputs=[target, *(_parse_models(args.model).values() if args.model else [])], force=args.force)
     if target.is_dir():
         if args.model:
             raise BadInput("--model applies to a drive, not to a sweep folder", field="--model")

@@ -214,8 +214,23 @@ def expand_paths(items: Iterable[str | os.PathLike]) -> list[Path]:
     return paths
 
 
-def report(paths: Sequence[str | os.PathLike]) -> list[dict]:
-    return [drive_stats(Drive.load(p)) for p in expand_paths(paths)]
+def report(paths: Sequence[str | os.PathLike], skipped: list | None = None) -> list[dict]:
+    """Statistics of every drive named or found in a named folder. A file found in a folder that is
+    no drive (another tool's Parquet) is skipped and appended to ``skipped`` as ``{"path", "why"}``;
+    a file named explicitly must be a drive (BadInput otherwise)."""
+    named = {Path(p) for p in paths if not Path(p).is_dir()}
+    out = []
+    for p in expand_paths(paths):
+        try:
+            out.append(drive_stats(Drive.load(p)))
+        except BadInput as exc:
+            if p in named or skipped is None:
+                raise
+            skipped.append({"path": str(p), "why": str(exc)})
+    if not out:
+        raise BadInput("no drive among the files given" + (f" ({len(skipped)} skipped: not accelcal drives)"
+                                                           if skipped else ""), field="FILES")
+    return out
 
 
 def plot(stats: Sequence[dict], path: str | os.PathLike) -> Path:

@@ -83,6 +83,11 @@ def list_scenarios() -> list[ScenarioSpec]:
 
 
 # -- reference paths ------------------------------------------------------------
+def fingerprint(spec: ScenarioSpec) -> str:
+    """The scenario's identity: a hash of its whole spec (the reference path's cache key)."""
+    return _fingerprint(spec)
+
+
 def _fingerprint(spec: ScenarioSpec) -> str:
     if spec.fingerprint:
         return spec.fingerprint

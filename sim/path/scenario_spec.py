@@ -348,6 +348,8 @@ def parse_scenario(data: dict, *, name: str, source: str, fingerprint: str = "")
         if k not in defaults:
             c.fail(f"config.{k}", f"{env_id} has no config key {k!r}")
         _check_like(c, f"config.{k}", v, defaults[k])
+        if k in POSITIVE_CONFIG and not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+            c.fail(f"config.{k}", f"is {v!r}; a road needs at least 1 (highway-env fails deep inside otherwise)")
     return ScenarioSpec(name=name, description=description, env_id=env_id, traffic=TrafficSpec(**tkw),
                         ego=EgoSpec(**ekw), config=dict(cfg), path=source, fingerprint=fingerprint, **kw)
 
@@ -406,6 +408,10 @@ def with_style(spec: ScenarioSpec, style: str) -> ScenarioSpec:
         return spec
     fp = hashlib.sha256(f"{spec.fingerprint}|style={style}".encode()).hexdigest() if spec.fingerprint else ""
     return replace(spec, ego=replace(spec.ego, style=style), fingerprint=fp)
+
+
+#: config keys that count something the road cannot do without
+POSITIVE_CONFIG = ("lanes_count",)
 
 
 def _check_like(c: _Checker, key: str, value, default) -> None:

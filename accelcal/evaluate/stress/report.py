@@ -116,6 +116,7 @@ def summarize(meta: dict, records: list[dict]) -> dict:
                          "seconds": r["seconds"]})
     trainers, groups = table(meta, records)
     return {"cells": int(meta.get("cells", len(records))), "finished": len(records), "failed": len(failures),
+            "beats_floor": sum(g["beats_floor"] for g in groups),
             "rows": rows, "trainers": trainers, "groups": groups, "reference_trainer": reference_trainer(trainers),
             "failures": failures}
 
@@ -144,7 +145,7 @@ def table(meta: dict, records: list[dict]) -> tuple[list[str], list[dict]]:
         rec_axes = [r["axis"] for r in rec["rows"]] if rec["status"] == "ok" else axes_of
         for ax in sorted(set(rec_axes), key=lambda a: axis_order.get(a, len(axis_order))):
             g = groups.setdefault((rec["scenario"], _label(rec), rec["protocol"], ax),
-                                  {"cells": set(), "failed": set(), "unexcited": 0, "by": {}})
+                                  {"cells": set(), "failed": set(), "unexcited": 0, "beats_floor": 0, "by": {}})
             g["cells"].add(rec["cell"])
             if rec["status"] != "ok":
                 g["failed"].add(rec["cell"])
@@ -158,6 +159,7 @@ def table(meta: dict, records: list[dict]) -> tuple[list[str], list[dict]]:
                 g["unexcited_by"][rec["trainer"]] += 1
                 continue
             g["by"].setdefault(rec["trainer"], {})[rec["seed"]] = r
+            g["beats_floor"] += bool(r.get("beats_floor"))
             for k in SCALE_KEYS:
                 if r.get(k) is not None:
                     g.setdefault(k, []).append(r[k])
@@ -167,7 +169,8 @@ def table(meta: dict, records: list[dict]) -> tuple[list[str], list[dict]]:
     out = []
     for (scenario, sensor, protocol, ax), g in groups.items():   # first appearance in the spec's cell order
         row = {"scenario": scenario, "sensor": sensor, "protocol": protocol, "axis": ax,
-               "cells": len(g["cells"]), "failed": len(g["failed"]), "unexcited": g["unexcited"]}
+               "cells": len(g["cells"]), "failed": len(g["failed"]), "unexcited": g["unexcited"],
+               "beats_floor": g["beats_floor"]}
         for k in SCALE_KEYS:
             row[k] = statistics.median(g[k]) if g.get(k) else None
         row["scored_against"] = ", ".join(sorted(g.get("scored_against", ()))) or None
@@ -235,11 +238,13 @@ def markdown(meta: dict, records: list[dict], plots: list[str]) -> str:
              "in 'truth' (f_band / a_band: the band-limited truth). Raw: before calibration. floor static: "
              "every deterministic error term undone with the true unit parameters, sample by sample. floor "
              "filtered: the best non-causal linear filter of that, fitted on the test rows themselves; no "
-             "calibrator should go below it (accelcal.evaluate.oracle).", ""]
+             "calibrator should go below it (accelcal.evaluate.oracle): 'below floor' counts the rows that do, "
+             "where the calibrator learned the drive's signal (a manoeuvre's few acceleration levels), not the "
+             f"sensor ({s['beats_floor']} rows in all; test such cells on a drive that excites more).", ""]
     ref = s["reference_trainer"]
     others = [t for t in trainers if t != ref]
     head = (["scenario", "sensor", "protocol", "axis"] + trainers + [f"{ref} wins vs {t}" for t in others]
-            + ["raw RMSE", "floor static", "floor filtered", "truth", "n", "unexcited", "failed"])
+            + ["raw RMSE", "floor static", "floor filtered", "truth", "n", "unexcited", "below floor", "failed"])
     lines.append("| " + " | ".join(head) + " |")
     lines.append("|" + "---|" * len(head))
     for r in rows:
@@ -248,7 +253,7 @@ def markdown(meta: dict, records: list[dict], plots: list[str]) -> str:
         cells += [_wins(r["wins"].get(t)) for t in others]
         cells += [_mps2(r[k]) for k in SCALE_KEYS] + [r["scored_against"] or "-"]
         cells += [str(max((r[t]["rmse"]["n"] for t in trainers), default=0)), str(r["unexcited"]),
-                  f"{r['failed']}/{r['cells']}"]
+                  str(r["beats_floor"]), f"{r['failed']}/{r['cells']}"]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "## RMSE reduction (%) per trainer: mean +/- 95 % CI (standard deviation)", ""]
     head = ["scenario", "sensor", "protocol", "axis"] + trainers

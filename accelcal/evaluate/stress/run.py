@@ -48,7 +48,10 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import importlib
+import ctypes
 import multiprocessing as mp
+import signal
+import threading
 import os
 import sys
 import time
@@ -70,7 +73,7 @@ THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
               "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
 ROW_KEYS = ("axis", "rmse", "raw_rmse", "reduction_pct", "floor_static", "floor_filtered", "max_error", "iterations",
             "seconds", "stop_reason", "scored_against", "out_of_envelope_pct", "truth_rms", "noise_rms", "unexcited",
-            "sigma_mean", "coverage_2sigma", "floor_blind", "raw_beats_floor_blind", "online")
+            "sigma_mean", "coverage_2sigma", "floor_blind", "raw_beats_floor_blind", "online", "beats_floor")
 
 
 # -- evaluators -----------------------------------------------------------------------
@@ -89,9 +92,38 @@ def load_evaluator(name: str, source: str = "spec"):
     return mod
 
 
-def _worker_init(evaluator: str | None = None) -> None:
-    """Pool worker start-up: one BLAS/OpenMP thread (inherited env), one torch thread, and the
-    evaluator's imports (``warm_up()``), so a worker's one-off start-up cost lands on no cell."""
+#: how often a worker checks that the sweep that started it is still there (s)
+PARENT_POLL_S = 0.5
+
+
+def die_with_parent(parent: int) -> None:
+    """End this process when ``parent`` ends, however it ends (``kill -9`` included, where no handler
+    of the parent runs): on Linux the kernel sends SIGKILL at the parent's death
+    (prctl(2) PR_SET_PDEATHSIG); everywhere a daemon thread also sees the process reparented
+    (``os.getppid()`` changes) within :data:`PARENT_POLL_S` and exits. Without this a killed sweep
+    left its workers (about 400 MB each) and the resource tracker alive for good."""
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)   # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:      # it died before the signal was armed
+        os._exit(1)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="accelcal-parent-watch", daemon=True).start()
+
+
+def _worker_init(evaluator: str | None = None, parent: int | None = None) -> None:
+    """Pool worker start-up: tied to the sweep's life (:func:`die_with_parent`), one BLAS/OpenMP
+    thread (inherited env), one torch thread, and the evaluator's imports (``warm_up()``), so a
+    worker's one-off start-up cost lands on no cell."""
+    if parent is not None:
+        die_with_parent(parent)
     os.environ.update(THREAD_ENV)
     if evaluator is not None:
         warm = getattr(load_evaluator(evaluator), "warm_up", None)
@@ -191,7 +223,7 @@ class _Local:
         self._env = _worker_environment()
         self._env.__enter__()
         self.pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                           initializer=_worker_init, initargs=(evaluator,))
+                                           initializer=_worker_init, initargs=(evaluator, os.getpid()))
         self._wait_for_workers(workers)
 
     def _wait_for_workers(self, workers: int, tries: int = 50) -> None:

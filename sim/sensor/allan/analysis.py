@@ -43,6 +43,25 @@ MIN_SECONDS = 30.0
 
 
 # -- a user's recording -------------------------------------------------------------------------
+#: a unit "at rest" moves less than this (m/s, speed; encoder counts must not change at all)
+REST_SPEED = 0.05
+
+
+def _check_at_rest(drive, where: str) -> None:
+    """BadInput when the record says it moved (speed ``v`` or encoder counts ``enc_counts``): the Allan
+    deviation of a moving unit is that of the drive's accelerations, not of the sensor (measured: a
+    highway drive gave R^2 -0.82 for the noise fit and exited 0)."""
+    if "v" in drive and float(np.abs(np.asarray(drive["v"], dtype=float)).max()) > REST_SPEED:
+        v = np.asarray(drive["v"], dtype=float)
+        i = int(np.argmax(np.abs(v) > REST_SPEED))
+        raise BadInput(f"the unit moves (speed {float(np.abs(v).max()):.3g} m/s; {abs(v[i]):.3g} m/s at row {i}): the "
+                       "Allan analysis needs a unit at rest (a static record: `accelcal allan --sensor NAME --hours H` "
+                       "simulates one)", source=where, field="column 'v'")
+    if "enc_counts" in drive and np.ptp(np.asarray(drive["enc_counts"])) > 0:
+        raise BadInput("the wheel turns (enc_counts changes): the Allan analysis needs a unit at rest", source=where,
+                       field="column 'enc_counts'")
+
+
 def load_recording(path, mapping=None, prefix: str = "a_raw") -> tuple[np.ndarray, float, dict]:
     """A user's static recording: ``(a_raw (n, 3), fs, info)`` (``prefix="w_raw"``: the gyro's
     columns instead; ``info["has_gyro"]`` says whether the file has them).
@@ -77,6 +96,7 @@ def load_recording(path, mapping=None, prefix: str = "a_raw") -> tuple[np.ndarra
     if span < MIN_SECONDS:
         raise BadInput(f"spans {span:.3g} s ({len(t)} rows at {fs:.4g} Hz); the Allan analysis needs at least "
                        f"{MIN_SECONDS:g} s ({MIN_CLUSTERS} clusters of tau = 1 s)", source=where, field="column 't'")
+    _check_at_rest(drive, where)
     a_raw = drive.stack(prefix)
     info = {"source": str(path), "kind": "drive" if is_drive else "recording", "fs_hz": fs, "n_samples": len(t),
             "duration_s": span, "mapping": drive.meta.get("mapping") if not is_drive else None,

@@ -1,0 +1,29 @@
+"""`accelcal sweeps`: the stress sweeps shipped with accelcal, by name."""
+from __future__ import annotations
+
+HELP = "list the shipped stress sweeps (run one with `accelcal stress NAME --out DIR`)"
+DESCRIPTION = (HELP + ": each spec's name, what it sweeps (its title line) and its file, from a checkout "
+               "or a wheel alike.")
+
+
+def add_arguments(p):
+    pass
+
+
+def run(args):
+    import tomllib
+
+    from accelcal.evaluate.stress.spec import shipped_specs
+
+    out = []
+    for name, path in shipped_specs().items():
+        text = path.read_text()
+        title = tomllib.loads(text).get("name")
+        first = next((ln.lstrip("# ").strip() for ln in text.splitlines() if ln.startswith("#")), "")
+        out.append({"name": name, "title": title, "about": first, "path": str(path)})
+    return {"sweeps": out}
+
+
+def render(r):
+    lines = [f"{s['name']:<16} {s['title'] or ''}: {s['about']}" for s in r["sweeps"]]
+    return "\n".join(lines + ["run one with `accelcal stress NAME --out DIR` (`--help` lists its flags)"])
