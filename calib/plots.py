@@ -25,17 +25,24 @@ def _save(fig, path) -> None:
 def rmse_curve(model) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """(iteration, training RMSE, validation RMSE) in physical units from a model's record.
 
-    The record holds the MSE of the targets normalized to [-1, 1]; with one output the
-    inverse map scales the RMSE by (hi - lo) / 2. With several outputs the scales are
-    averaged in quadrature (the loss weights the normalized axes equally).
+    The record holds the MSE of the targets normalized to [-1, 1], summed over the outputs; with
+    one output the inverse map scales the RMSE by (hi - lo) / 2. With several outputs no single
+    scale turns it into m/s^2 (an axis of small span, z, weighs as much as x in the normalized loss:
+    a quadrature mean of the scales read 0.15-0.7 m/s^2 where the test table said 0.013-0.031), so
+    the curve stays normalized (:func:`rmse_unit` says which).
     """
     it = np.array([r["iteration"] for r in model.record], dtype=float)
     half = 0.5 * (model.y_norm.hi - model.y_norm.lo)
-    s = float(np.sqrt(np.mean(half ** 2)))
+    s = float(half[0]) if len(half) == 1 else 1.0
     tr = np.sqrt(np.array([r["loss"] for r in model.record], dtype=float)) * s
     vals = [r["val_loss"] for r in model.record]
     va = None if any(v is None for v in vals) else np.sqrt(np.array(vals, dtype=float)) * s
     return it, tr, va
+
+
+def rmse_unit(model) -> str:
+    """The unit of :func:`rmse_curve`'s values for ``model``."""
+    return "m/s^2" if len(model.y_norm.hi) == 1 else "normalized targets, [-1, 1]"
 
 
 def plot_report(report, path, *, max_points: int = 4000, summary_rows=None) -> None:
@@ -77,7 +84,7 @@ def plot_report(report, path, *, max_points: int = 4000, summary_rows=None) -> N
         h.set_xscale("log")
         h.set_yscale("log")
         h.set_xlabel("iteration")
-        h.set_ylabel("RMSE [m/s^2]")
+        h.set_ylabel(f"training RMSE [{rmse_unit(report.models[nets[0]])}]", fontsize=8)
         h.legend(fontsize=7, ncol=4)
     fig.suptitle(f"calibration, reference {report.reference}, features {report.feature_spec.get('name')}, "
                  f"scored against {report.info.get('scored_against')}")

@@ -336,3 +336,28 @@ def test_stress_takes_progress_off_and_sweeps_lists_the_shipped(capsys):
     assert main(["sweeps", "--json"]) == 0
     names = {s["name"] for s in json.loads(capsys.readouterr()[0])["sweeps"]}
     assert {"example", "roads-drivers"} <= names
+
+
+def test_training_curve_is_in_the_units_it_says(ws):
+    """Defect 6: the training curve of `calibrate --plot` read 0.15-0.7 m/s^2 where the table said
+    0.013-0.031 (three outputs scaled by one mean span). One output: m/s^2, equal to the model's own
+    training RMSE at its best iteration; several: normalized, and labelled so."""
+    from accelcal.calib.api import calibrate
+    from accelcal.calib.plots import rmse_curve, rmse_unit
+
+    d = Drive.load(ws / "a.parquet")
+    for axes in ("x", "xyz"):
+        rep = calibrate([d], trainers=("lm",), axes=axes, features="taps", hidden=(3,), seed=0, with_uncertainty=False)
+        m = rep.models["lm"]
+        it, tr, _ = rmse_curve(m)
+        k = list(it).index(m.best_iteration)
+        if axes == "x":
+            assert rmse_unit(m) == "m/s^2"
+            from accelcal.calib.protocol import make_parts, truth_columns
+            from accelcal.calib.features import resolve
+            cols = truth_columns("truth", ("x",), "band", [d])
+            part = make_parts(d, 0, resolve("taps", ("x",), 0), cols, ("x",), (0.70, 0.15, 0.15))[0]
+            direct = np.sqrt(np.mean((part.T - m.predict_inputs(part.X)) ** 2))
+            assert tr[k] == pytest.approx(direct, rel=1e-6)
+        else:
+            assert rmse_unit(m).startswith("normalized")

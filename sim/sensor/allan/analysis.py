@@ -82,6 +82,7 @@ def load_recording(path, mapping=None, prefix: str = "a_raw") -> tuple[np.ndarra
         except Exception:  # not Parquet at all: import_table says so in its own words
             is_drive = False
     drive = Drive.load(p) if is_drive else import_table(p, mapping)
+    _check_at_rest(drive, where)
     t = np.asarray(drive["t"], dtype=float)
     dt = np.diff(t)
     step = float(np.median(dt))
@@ -96,7 +97,6 @@ def load_recording(path, mapping=None, prefix: str = "a_raw") -> tuple[np.ndarra
     if span < MIN_SECONDS:
         raise BadInput(f"spans {span:.3g} s ({len(t)} rows at {fs:.4g} Hz); the Allan analysis needs at least "
                        f"{MIN_SECONDS:g} s ({MIN_CLUSTERS} clusters of tau = 1 s)", source=where, field="column 't'")
-    _check_at_rest(drive, where)
     a_raw = drive.stack(prefix)
     info = {"source": str(path), "kind": "drive" if is_drive else "recording", "fs_hz": fs, "n_samples": len(t),
             "duration_s": span, "mapping": drive.meta.get("mapping") if not is_drive else None,
