@@ -27,6 +27,7 @@ import sys
 import time
 
 import numpy as np
+import torch
 from scipy import stats
 
 from accelcal.calib.api import calibrate
@@ -83,6 +84,9 @@ def main(argv=None) -> int:
     ap.add_argument("--first-seed", type=int, default=0, help="seeds run from this one (default 0)")
     ap.add_argument("--hidden", type=int, default=3, help="hidden units of LM's network (default 3, the demo's)")
     args = ap.parse_args(argv)
+    # one thread: the same numbers whatever else runs (two threads reorder LM's sums under load, and
+    # early stopping then picks another epoch)
+    torch.set_num_threads(1)
     t0 = time.perf_counter()
     per_seed = []
     for s in range(args.first_seed, args.first_seed + args.seeds):

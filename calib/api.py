@@ -58,7 +58,8 @@ from accelcal.calib.lsq import Problem
 from accelcal.calib.model import CalibrationModel
 from accelcal.calib.network import MLP, init_output_lsq, init_weights
 from accelcal.calib.protocol import (DEFAULT_FRACTIONS, FRACTIONS_WITH_TEST, Columns, Part, check_columns, concat,
-                                     drive_name, make_parts, masked_rows, parse_axes, rates_differ, sample_rate,
+                                     RATE_RTOL, drive_name, make_parts, masked_rows, parse_axes, rates_differ,
+                                     sample_rate,
                                      truth_columns, unit_of)
 from accelcal.calib.registry import TRAINERS, parse_trainers
 from accelcal.calib.signals import STANDARD_GRAVITY
@@ -229,6 +230,9 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
         seconds = time.perf_counter() - t0
         models[t.name] = model
         model.sample_rate_hz = rate
+        # the nominal rate (a recording's 1 / median step, or its --resample rate) and the tolerance
+        # within which data of another rate is accepted (accelcal.calib.protocol.RATE_RTOL)
+        model.info["sample_rate_rtol"] = RATE_RTOL
         if model.kind == "mlp" and not model.skip and len(model.sizes) > 2:
             model.extension = extension
         if model.kind != "none":
