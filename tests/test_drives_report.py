@@ -67,7 +67,7 @@ def test_cli_json_is_one_object_and_the_text_table_lines_up(tmp_path, drive_colu
     capsys.readouterr()
     assert main(["drives", str(small), str(big), str(rec), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"drives"} and len(out["drives"]) == 3
+    assert set(out) == {"drives", "skipped"} and len(out["drives"]) == 3 and out["skipped"] == []
     ex = out["drives"][0]["excitation"]
     assert ex["axes"]["x"]["truth"]["rms"] == pytest.approx(AMP["x"] / math.sqrt(2), rel=1e-12)
     none = out["drives"][2]["excitation"]

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from accelcal.core.progress import progress
 from accelcal.sim.path import highway_adapter
 from accelcal.sim.path.ego import STYLES, LaneKeeper, StyleEvents, take_over
 
@@ -104,7 +105,9 @@ def run_traffic(spec, seed: int, duration: float) -> TrafficRun:
         record(0)
         crashed, crash_t = bool(ego.crashed), (0.0 if ego.crashed else None)
         k_end = n
-        for k in range(1, n + 1):
+        # the traffic simulation is the long stage of a long drive: a bar with ETA when asked for
+        # (`--progress bar`, or a terminal), so a 1e5 s drive does not sit silent for minutes
+        for k in progress(range(1, n + 1), total=n, desc="traffic", unit="step"):
             if only_ego:
                 for v in env.road.vehicles:
                     if v is not ego:
