@@ -240,7 +240,9 @@ def test_recording_defects_reported_and_resampled(tmp_path, capsys):
     tb = json.loads(out)["findings"]["time"]
     assert rc == 0 and tb["longest_gap_s"] == pytest.approx(20.0, abs=0.05)
     assert tb["dropped"] >= 2000 + len(d.t) // 100 - 50                      # the gap's rows and the 1 %
-    assert 1.0 < tb["jitter_ms"] < 2.5                                       # uniform +/-3 ms: sd 1.73 ms
+    # a step between two instants each off by uniform +/-3 ms: sd sqrt(2) x 1.73 = 2.45 ms
+    assert 2.2 < tb["jitter_ms"] < 2.7
+    assert tb["rate_hz"] == pytest.approx(100.0, rel=5e-4)     # the nominal rate (a median step read 99.71)
     assert "gaps" in err and "jitter" in err
     for name, src, extra in (("clean", clean, []), ("fixed", tmp_path / "bad.csv", ["--resample", "100"])):
         assert main(["import", str(src), "--out", str(tmp_path / f"{name}.parquet"), "--quiet", *extra]) == 0

@@ -263,7 +263,11 @@ SECTIONS: dict[str, type] = {
 }
 
 
-TOP_KEYS = ("name", "description", "part", "datasheet")
+TOP_KEYS = ("name", "description", "part", "datasheet", "sigma_convention")
+#: how many sigma a datasheet's "typ +-" figure (every ``*_3sigma`` spread) is: ``3sigma`` (the default:
+#: the +- limit covers 99.7 % of the parts) or ``1sigma`` (some manufacturers' application notes read
+#: "typ" figures as one standard deviation: then the spreads are 3x wider). Stated per preset.
+SIGMA_CONVENTIONS = {"3sigma": 3.0, "1sigma": 1.0}
 
 
 CHOICES = {("noise", "convention"): ("one-sided", "two-sided"), ("quantization", "mode"): ("round", "error-feedback"),
@@ -278,6 +282,7 @@ class SensorSpec:
     description: str
     part: str
     datasheet: str
+    sigma_convention: str
     source: str
     output: OutputSpec
     filter: FilterSpec

@@ -19,7 +19,7 @@ import numpy as np
 
 from accelcal.core import resources
 from accelcal.core.errors import BadInput, did_you_mean
-from accelcal.sim.sensor.spec import CHOICES, SECTIONS, TOP_KEYS, UNITS, SensorSpec
+from accelcal.sim.sensor.spec import CHOICES, SECTIONS, SIGMA_CONVENTIONS, TOP_KEYS, UNITS, SensorSpec
 
 _UNIT_STRING = re.compile(r"^\s*([-+0-9.eE]+)\s*(\S.*?)\s*$")
 
@@ -94,10 +94,14 @@ def _check_known(sec: str, key: str | None, where: str) -> None:
 def build_spec(raw: dict, where: str) -> SensorSpec:
     top = {}
     for k in TOP_KEYS:
-        v = raw.get(k, "")
+        v = raw.get(k, "3sigma" if k == "sigma_convention" else "")
         if not isinstance(v, str):
             raise BadInput(f"must be a string, got {v!r}", source=where, field=f"key {k!r}")
         top[k] = v
+    if top["sigma_convention"] not in SIGMA_CONVENTIONS:
+        raise BadInput(f"{top['sigma_convention']!r} is not one of {', '.join(SIGMA_CONVENTIONS)} (how the "
+                       "datasheet's typ +- figures, the *_3sigma spreads, are read)", source=where,
+                       field="key 'sigma_convention'")
     for k, v in raw.items():
         if k in TOP_KEYS:
             continue

@@ -25,7 +25,7 @@ from accelcal.core.errors import BadInput
 from accelcal.sim import seeds
 
 from accelcal.sim.sensor import noise
-from accelcal.sim.sensor.spec import G0, SensorSpec
+from accelcal.sim.sensor.spec import G0, SIGMA_CONVENTIONS, SensorSpec
 from accelcal.sim.sensor.spec_file import build_spec
 
 
@@ -202,8 +202,15 @@ def _legacy_spec(spec_d: dict) -> dict:
     return spec_d
 
 
-def _draw(rng: np.random.Generator, mean, spread3) -> np.ndarray:
-    return np.asarray(mean, dtype=float) + rng.standard_normal(len(mean)) * (np.asarray(spread3) / 3.0)
+def _draw(rng: np.random.Generator, mean, spread3, k: float = 3.0) -> np.ndarray:
+    """``N(mean, (spread / k)^2)``: ``k`` = 3 where the datasheet's +- limit is read as 3 sigma,
+    1 where it is read as 1 sigma (the spec's ``sigma_convention``, :func:`spread_k`)."""
+    return np.asarray(mean, dtype=float) + rng.standard_normal(len(mean)) * (np.asarray(spread3) / k)
+
+
+def spread_k(spec: SensorSpec) -> float:
+    """How many sigma a ``*_3sigma`` spread of ``spec`` is (its ``sigma_convention``)."""
+    return SIGMA_CONVENTIONS[spec.sigma_convention]
 
 
 def draw_unit(spec: SensorSpec, rng: np.random.Generator) -> SensorUnit:
@@ -213,27 +220,28 @@ def draw_unit(spec: SensorSpec, rng: np.random.Generator) -> SensorUnit:
     changing its spread leaves the other terms' draws unchanged.
     """
     s = spec
+    k = spread_k(s)
     (r_bias, r_turn, r_scale, r_k2, r_k3, r_cross, r_mount, r_tcb, r_tcs, _r9) = rng.spawn(10)
     z3 = np.zeros(3)
     mg, fs = G0 * 1e-3, s.output.range_g * G0
     on = s.bias.enabled
-    bias = _draw(r_bias, s.bias.offset_mg, s.bias.offset_3sigma_mg) * mg if on else z3
+    bias = _draw(r_bias, s.bias.offset_mg, s.bias.offset_3sigma_mg, k) * mg if on else z3
     turn = r_turn.standard_normal(3) * np.asarray(s.bias.turn_on_mg) * mg if on else z3
     on = s.scale.enabled
-    scale = _draw(r_scale, s.scale.error_ppm, s.scale.error_3sigma_ppm) * 1e-6 if on else z3
-    k2 = _draw(r_k2, s.scale.quadratic_pct_fs, s.scale.quadratic_3sigma_pct_fs) * 1e-2 / fs if on else z3
-    k3 = _draw(r_k3, s.scale.cubic_pct_fs, s.scale.cubic_3sigma_pct_fs) * 1e-2 / fs ** 2 if on else z3
+    scale = _draw(r_scale, s.scale.error_ppm, s.scale.error_3sigma_ppm, k) * 1e-6 if on else z3
+    k2 = _draw(r_k2, s.scale.quadratic_pct_fs, s.scale.quadratic_3sigma_pct_fs, k) * 1e-2 / fs if on else z3
+    k3 = _draw(r_k3, s.scale.cubic_pct_fs, s.scale.cubic_3sigma_pct_fs, k) * 1e-2 / fs ** 2 if on else z3
     m = s.misalignment
     if m.enabled:
         cross = np.array(m.matrix, dtype=float)
         off = ~np.eye(3, dtype=bool)
-        cross[off] += r_cross.standard_normal(6) * (m.cross_axis_3sigma_pct * 1e-2 / 3.0)
-        mount = _draw(r_mount, m.mounting_deg, m.mounting_3sigma_deg) * (math.pi / 180)
+        cross[off] += r_cross.standard_normal(6) * (m.cross_axis_3sigma_pct * 1e-2 / k)
+        mount = _draw(r_mount, m.mounting_deg, m.mounting_3sigma_deg, k) * (math.pi / 180)
     else:
         cross, mount = np.eye(3), z3
     t = s.temperature
-    tcb = _draw(r_tcb, t.bias_mg_per_k, t.bias_3sigma_mg_per_k) * mg if t.enabled else z3
-    tcs = _draw(r_tcs, t.scale_ppm_per_k, t.scale_3sigma_ppm_per_k) * 1e-6 if t.enabled else z3
+    tcb = _draw(r_tcb, t.bias_mg_per_k, t.bias_3sigma_mg_per_k, k) * mg if t.enabled else z3
+    tcs = _draw(r_tcs, t.scale_ppm_per_k, t.scale_3sigma_ppm_per_k, k) * 1e-6 if t.enabled else z3
     n2 = (noise.two_sided_density(s.noise.density_ug, s.noise.convention) * G0 * 1e-6
           if s.noise.enabled else z3)
     gm = s.gauss_markov
@@ -267,14 +275,15 @@ def draw_gyro(spec: SensorSpec, rng: np.random.Generator) -> GyroUnit | None:
         return None
     r_bias, r_scale, r_cross, r_gs, r_tcb, r_tcs, _r6, _r7 = rng.spawn(8)
     deg = math.pi / 180
+    k = spread_k(spec)
     cross = np.eye(3)
-    cross[~np.eye(3, dtype=bool)] += r_cross.standard_normal(6) * (g.cross_axis_3sigma_pct * 1e-2 / 3.0)
+    cross[~np.eye(3, dtype=bool)] += r_cross.standard_normal(6) * (g.cross_axis_3sigma_pct * 1e-2 / k)
     return GyroUnit(
-        bias=_draw(r_bias, g.bias_dps, g.bias_3sigma_dps) * deg, turn_on=np.zeros(3),
-        scale=_draw(r_scale, g.scale_ppm, g.scale_3sigma_ppm) * 1e-6, cross=cross,
-        g_sens=_draw(r_gs, g.g_sens_dps_per_g, g.g_sens_3sigma_dps_per_g) * (deg / G0),
-        tc_bias=_draw(r_tcb, g.tc_bias_dps_per_k, g.tc_bias_3sigma_dps_per_k) * deg,
-        tc_scale=_draw(r_tcs, g.tc_scale_ppm_per_k, g.tc_scale_3sigma_ppm_per_k) * 1e-6,
+        bias=_draw(r_bias, g.bias_dps, g.bias_3sigma_dps, k) * deg, turn_on=np.zeros(3),
+        scale=_draw(r_scale, g.scale_ppm, g.scale_3sigma_ppm, k) * 1e-6, cross=cross,
+        g_sens=_draw(r_gs, g.g_sens_dps_per_g, g.g_sens_3sigma_dps_per_g, k) * (deg / G0),
+        tc_bias=_draw(r_tcb, g.tc_bias_dps_per_k, g.tc_bias_3sigma_dps_per_k, k) * deg,
+        tc_scale=_draw(r_tcs, g.tc_scale_ppm_per_k, g.tc_scale_3sigma_ppm_per_k, k) * 1e-6,
         n2=noise.two_sided_density(g.density_mdps, g.noise_convention) * deg * 1e-3,
         flicker_b=np.asarray(g.flicker_b_dph, dtype=float) * (deg / 3600.0),
         rw_k=np.asarray(g.rw_k_mdps_rts, dtype=float) * deg * 1e-3)
@@ -294,7 +303,7 @@ def draw_temp_sensor(spec: SensorSpec, rng: np.random.Generator) -> float:
     r_off, _r1, _r2, _r3 = rng.spawn(4)
     if not ts.enabled:
         return 0.0
-    return float(ts.offset_c + r_off.standard_normal() * (ts.offset_3sigma_c / 3.0))
+    return float(ts.offset_c + r_off.standard_normal() * (ts.offset_3sigma_c / spread_k(spec)))
 
 
 def unit_for(spec: SensorSpec, unit_seed: int, power_up_index: int) -> SensorUnit:
