@@ -8,8 +8,8 @@ Navigation*, 2nd ed., sec. 4.4, and the MATLAB ``accelparams``/``imuSensor`` ter
     f      = f_true + vibration                              nominal sensor frame (vehicle mount)
     f_avg  = mean of f over the M input samples of a block   decimating boxcar (anti-alias stage 1)
     u      = C f_avg,  C = T_cross @ R_mount^T               mounting rotation, cross-axis matrix
-    y_i    = (1 + s_i + ks_i dT) u_i + k2_i u_i^2 + k3_i u_i^3           scale, temp, nonlinearity
-             + b_i + b_turn_on_i + kb_i dT                               bias, turn-on, temp
+    y_i    = (1 + s_i + ks_i dT + ks2_i dT^2) u_i + k2_i u_i^2 + k3_i u_i^3   scale, temp, nonlinearity
+             + b_i + b_turn_on_i + kb_i dT + kb2_i dT^2                  bias, turn-on, temp
              + white_i + gauss_markov_i + flicker_i + random_walk_i      noise (two-sided density)
     y'     = Butterworth low-pass (order, bandwidth_hz) at the ODR       anti-alias stage 2
     a_raw  = quantize(clip(y', +-range), lsb, mode)                      output register
@@ -310,11 +310,15 @@ def _forward(unit: SensorUnit, u: np.ndarray, dT: np.ndarray) -> np.ndarray:
     for i in range(3):
         ui = u[i]
         gain = (1.0 + unit.scale[i]) + unit.tc_scale[i] * dT
+        if unit.tc_scale2[i]:
+            gain = gain + unit.tc_scale2[i] * dT * dT
         yi = gain * ui
         if unit.k2[i] or unit.k3[i]:
             u2 = ui * ui
             yi += unit.k2[i] * u2 + unit.k3[i] * u2 * ui
         yi += b[i] + unit.tc_bias[i] * dT
+        if unit.tc_bias2[i]:
+            yi += unit.tc_bias2[i] * dT * dT
         y[i] = yi
     return y
 
@@ -387,8 +391,8 @@ def oracle_correct(unit: SensorUnit, a_raw: np.ndarray, temp: np.ndarray) -> np.
     u = np.empty_like(y)
     b = unit.total_bias
     for i in range(3):
-        gain = (1.0 + unit.scale[i]) + unit.tc_scale[i] * dT
-        r = y[i] - b[i] - unit.tc_bias[i] * dT
+        gain = (1.0 + unit.scale[i]) + unit.tc_scale[i] * dT + unit.tc_scale2[i] * dT * dT
+        r = y[i] - b[i] - unit.tc_bias[i] * dT - unit.tc_bias2[i] * dT * dT
         ui = r / gain
         if unit.k2[i] or unit.k3[i]:
             for _ in range(8):

@@ -50,6 +50,8 @@ UNITS: dict[str, dict[str, float]] = {
     "tc_accel": {"m/s^2/K": 1.0, "mg/K": G0 * 1e-3, "mg/degC": G0 * 1e-3, "ug/K": G0 * 1e-6,
                  "ug/degC": G0 * 1e-6},
     "tc_ratio": {"1/K": 1.0, "ppm/K": 1e-6, "ppm/degC": 1e-6, "%/K": 1e-2, "%/degC": 1e-2},
+    "tc2_accel": {"m/s^2/K^2": 1.0, "mg/K^2": G0 * 1e-3, "ug/K^2": G0 * 1e-6},
+    "tc2_ratio": {"1/K^2": 1.0, "ppm/K^2": 1e-6},
     "psd": {"g^2/Hz": G0 * G0, "(m/s^2)^2/Hz": 1.0, "m^2/s^4/Hz": 1.0},
     "rpm": {"rpm": 1.0},
     # the gyroscope's dimensions (SI: rad/s); 1 deg/h/sqrt(h) = 1/60 deg/h/sqrt(s)
@@ -175,6 +177,15 @@ class TemperatureSpec:
     bias_3sigma_mg_per_k: tuple = _key("vec3", V0, unit="mg/K", dim="tc_accel", check=">=0")
     scale_ppm_per_k: tuple = _key("vec3", V0, unit="ppm/K", dim="tc_ratio", doc="mean scale tempco")
     scale_3sigma_ppm_per_k: tuple = _key("vec3", V0, unit="ppm/K", dim="tc_ratio", check=">=0")
+    # second order in temperature: bias and sensitivity curve over the range (MEMS offset-vs-temperature
+    # plots are parabolas rather than lines over -40..85 degC; e.g. ADI's ADXL355 datasheet, offset vs
+    # temperature figures, from memory). Zero by default: no shipped preset's source gives a figure.
+    bias2_mg_per_k2: tuple = _key("vec3", V0, unit="mg/K^2", dim="tc2_accel",
+                                  doc="mean bias curvature: + k_b2 (T - reference)^2")
+    bias2_3sigma_mg_per_k2: tuple = _key("vec3", V0, unit="mg/K^2", dim="tc2_accel", check=">=0")
+    scale2_ppm_per_k2: tuple = _key("vec3", V0, unit="ppm/K^2", dim="tc2_ratio",
+                                    doc="mean sensitivity curvature: gain + k_s2 (T - reference)^2")
+    scale2_3sigma_ppm_per_k2: tuple = _key("vec3", V0, unit="ppm/K^2", dim="tc2_ratio", check=">=0")
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,7 +39,9 @@ def _rot_zyx(rpy: np.ndarray) -> np.ndarray:
 
 
 _UNIT_ARRAYS = ("bias", "turn_on", "scale", "k2", "k3", "cross", "mounting_rad", "tc_bias", "tc_scale",
-                "n2", "gm_sigma", "gm_tau", "flicker_b", "rw_k", "vib_psd", "order_amp")
+                "n2", "gm_sigma", "gm_tau", "flicker_b", "rw_k", "vib_psd", "order_amp", "tc_bias2", "tc_scale2")
+#: realized arrays a drive written before they existed does not have: zeros (the term did not exist)
+_OPTIONAL_ARRAYS = ("tc_bias2", "tc_scale2")
 
 
 _GYRO_ARRAYS = ("bias", "turn_on", "scale", "cross", "g_sens", "tc_bias", "tc_scale", "n2", "flicker_b", "rw_k")
@@ -89,6 +91,9 @@ def _arrays(d, keys, shapes: dict, where: str) -> dict:
         raise BadInput("has no 'realized' table", source=where)
     vals = {}
     for k in keys:
+        if k not in r and k in _OPTIONAL_ARRAYS:
+            vals[k] = np.zeros(shapes.get(k, (3,)))
+            continue
         if k not in r:
             raise BadInput(f"'realized.{k}' is missing", source=where)
         try:
@@ -132,6 +137,8 @@ class SensorUnit:
     rw_k: np.ndarray
     vib_psd: np.ndarray
     order_amp: np.ndarray
+    tc_bias2: np.ndarray = field(default_factory=lambda: np.zeros(3))     # m/s^2/K^2
+    tc_scale2: np.ndarray = field(default_factory=lambda: np.zeros(3))    # 1/K^2
     gyro: GyroUnit | None = None
     temp_offset_c: float = 0.0
 
@@ -157,7 +164,8 @@ class SensorUnit:
                           "k3": "1/(m/s^2)^2", "cross": "1", "mounting_rad": "rad", "tc_bias": "m/s^2/K",
                           "tc_scale": "1/K", "n2": "m/s^2/sqrt(Hz) two-sided", "gm_sigma": "m/s^2",
                           "gm_tau": "s", "flicker_b": "m/s^2", "rw_k": "m/s^2/sqrt(s)",
-                          "vib_psd": "(m/s^2)^2/Hz one-sided", "order_amp": "m/s^2"},
+                          "vib_psd": "(m/s^2)^2/Hz one-sided", "order_amp": "m/s^2", "tc_bias2": "m/s^2/K^2",
+                          "tc_scale2": "1/K^2"},
                 **({"gyro": self.gyro.to_dict()} if self.gyro is not None else {}),
                 "temp_sensor": {"realized": {"offset_c": float(self.temp_offset_c)}, "units": {"offset_c": "degC"}}}
 
@@ -221,7 +229,9 @@ def draw_unit(spec: SensorSpec, rng: np.random.Generator) -> SensorUnit:
     """
     s = spec
     k = spread_k(s)
-    (r_bias, r_turn, r_scale, r_k2, r_k3, r_cross, r_mount, r_tcb, r_tcs, _r9) = rng.spawn(10)
+    (r_bias, r_turn, r_scale, r_k2, r_k3, r_cross, r_mount, r_tcb, r_tcs, r_more) = rng.spawn(10)
+    # terms added later draw from children of the spare stream, so every earlier draw is unchanged
+    r_tcb2, r_tcs2, *_ = r_more.spawn(8)
     z3 = np.zeros(3)
     mg, fs = G0 * 1e-3, s.output.range_g * G0
     on = s.bias.enabled
@@ -242,13 +252,15 @@ def draw_unit(spec: SensorSpec, rng: np.random.Generator) -> SensorUnit:
     t = s.temperature
     tcb = _draw(r_tcb, t.bias_mg_per_k, t.bias_3sigma_mg_per_k, k) * mg if t.enabled else z3
     tcs = _draw(r_tcs, t.scale_ppm_per_k, t.scale_3sigma_ppm_per_k, k) * 1e-6 if t.enabled else z3
+    tcb2 = _draw(r_tcb2, t.bias2_mg_per_k2, t.bias2_3sigma_mg_per_k2, k) * mg if t.enabled else z3
+    tcs2 = _draw(r_tcs2, t.scale2_ppm_per_k2, t.scale2_3sigma_ppm_per_k2, k) * 1e-6 if t.enabled else z3
     n2 = (noise.two_sided_density(s.noise.density_ug, s.noise.convention) * G0 * 1e-6
           if s.noise.enabled else z3)
     gm = s.gauss_markov
     v = s.vibration
     return SensorUnit(
         spec=spec, bias=bias, turn_on=turn, scale=scale, k2=k2, k3=k3, cross=cross, mounting_rad=mount,
-        tc_bias=tcb, tc_scale=tcs, n2=n2,
+        tc_bias=tcb, tc_scale=tcs, tc_bias2=tcb2, tc_scale2=tcs2, n2=n2,
         gm_sigma=np.asarray(gm.sigma_ug) * G0 * 1e-6 if gm.enabled else z3,
         gm_tau=np.asarray(gm.tau_s, dtype=float),
         flicker_b=np.asarray(s.flicker.b_ug) * G0 * 1e-6 if s.flicker.enabled else z3,
