@@ -210,7 +210,7 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
     # (accelcal.calib.envelope): without it a test drive with larger accelerations than the
     # training drive sends the tanh units where no data constrained them.
     net = MLP((spec.n_inputs, *hidden, len(axes)), skip=bool(skip), clamp=True, fixed_skip=bool(skip))
-    _check_sizes(net, chosen, blocks, train)
+    _check_sizes(net, chosen, blocks, train, spec, axes)
     groups = ((_offsets.labels(train, blocks.train_parts), _offsets.labels(train, blocks.val_parts))
               if drive_offsets else (None, None))
     ctx, extension = _context(net, blocks, train, spec, reference, axes, seed, device, p0, groups)
@@ -277,8 +277,8 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
             "truth_note": columns.note, "sample_rate_hz": rate,
             "units": [list(u) for u in units], "allow_other_unit": bool(allow_other_unit),
             "same_drive": [list(p) for p in same],
-            "masked_rows": {drive_name(d, i): masked_rows(d, spec.max_delay)
-                            for i, d in enumerate([*train, *(test or [])]) if masked_rows(d, spec.max_delay)},
+            "masked_rows": {k: v for k, v in ((drive_name(d, i), masked_rows(d, spec, axes))
+                                              for i, d in enumerate([*train, *(test or [])])) if v},
             "envelope_extension": extension is not None and not net.skip,
             "train_unexcited": "".join(sorted(offsets or {})),
             "turn_on_sigma": None if turn_on is None else turn_on.tolist(),
@@ -317,12 +317,12 @@ def _cut(train, test, spec: FeatureSpec, columns: Columns, axes, fractions) -> _
                    test_parts, test_drives, concat(test_parts))
 
 
-def _check_sizes(net: MLP, chosen: Sequence[Trainer], blocks: _Blocks, train) -> None:
+def _check_sizes(net: MLP, chosen: Sequence[Trainer], blocks: _Blocks, train, spec: FeatureSpec, axes) -> None:
     n_train, n_out = len(blocks.tr["t"]), net.n_out
     # a linear calibration has 4 coefficients per output (3 axes and an offset)
     need = net.n_params if any(t.shared_network for t in chosen) else 4 * n_out
     if n_train * n_out < need:
-        left = sum(masked_rows(d, 0) for d in train)
+        left = sum(masked_rows(d, spec, axes) for d in train)
         why = (f"; {left} rows were left out because a raw axis sits at its rail (clipped: the part's range is "
                "too small for the drive)" if left else "")
         raise BadInput(f"{n_train} training samples x {n_out} outputs are too few for the "

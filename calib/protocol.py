@@ -185,7 +185,7 @@ def make_parts(drive, i: int, spec, columns: Columns, axes: tuple[str, ...], fra
     E = np.stack([np.asarray(drive[c], dtype=np.float64) for c in columns.truth], axis=1)
     R = np.stack([np.asarray(drive[c], dtype=np.float64) for c in raw_cols], axis=1)
     t = np.asarray(drive["t"], dtype=np.float64)
-    usable = usable_rows(drive, spec.max_delay, [*spec.required_columns(drive), *raw_cols])
+    usable = usable_for(drive, spec, axes)
     out = []
     for k, sl in enumerate(blocks(drive.n, fractions)):
         if k == 0 and skip_warmup and spec.max_delay:
@@ -218,9 +218,16 @@ def _rail(drive) -> float | None:
     return float(g) * 9.80665 if out.get("saturation", True) else float("inf")
 
 
-def masked_rows(drive, max_delay: int, columns=("a_raw_x", "a_raw_y", "a_raw_z")) -> int:
-    """How many rows of ``drive`` :func:`usable_rows` leaves out."""
-    ok = usable_rows(drive, max_delay, columns)
+def usable_for(drive, spec, axes) -> np.ndarray | None:
+    """:func:`usable_rows` for a calibration on ``spec``'s inputs (a FeatureSpec) of ``axes``: the raw
+    axes it reads and the ones it calibrates, its delayed inputs' depth. The one mask ``make_parts``,
+    the reported count and ``apply`` share."""
+    return usable_rows(drive, spec.max_delay, [*spec.required_columns(drive), *(f"a_raw_{a}" for a in axes)])
+
+
+def masked_rows(drive, spec, axes) -> int:
+    """How many rows of ``drive`` :func:`usable_for` leaves out."""
+    ok = usable_for(drive, spec, axes)
     return 0 if ok is None else int((~ok).sum())
 
 

@@ -45,6 +45,8 @@ def ws(tmp_path_factory):
     assert main(["calibrate", str(root / "a.parquet"), "--trainer", "linear", "--axes", "xyz",
                  "--save", str(root / "m.npz"), "--quiet"]) == 0
     _to_csv(a, root / "rec.csv")
+    t = np.asarray(a["t"])
+    _to_csv(a, root / "gap.csv", rows=~((t > 5.0) & (t <= 8.0)))     # a recording with a finding to report
     (root / "sweep.toml").write_text('scenarios = ["brake"]\nsensors = ["consumer"]\nseeds = 1\ntrainers = ["linear"]\n'
                                      'duration = 10.0\n')
     (root / "a.rrd").write_bytes(b"not really a recording, but a file view must not replace")
@@ -118,6 +120,8 @@ CASES = [
     ("import-map-missing-column", ["import", P("rec.csv"), "--map", "a_raw_x=nope", "--out", P("r.parquet")], 2,
      "--map"),
     ("import-resample-zero", ["import", P("rec.csv"), "--resample", "0", "--out", P("r.parquet")], 2, "--resample"),
+    ("import-resample-negative-with-findings", ["import", P("gap.csv"), "--resample", "-5", "--out", P("r.parquet")], 2,
+     "--resample"),
     ("allan-on-a-moving-drive", ["allan", P("a.parquet")], 2, "column 'v'"),
     ("lanes-count-zero", ["drive", "--scenario", P("zero.toml"), "--duration", "5", "--out", P("d.parquet")], 2,
      "lanes_count"),
@@ -298,10 +302,15 @@ def test_clipped_axis_is_found_and_left_out(tmp_path, capsys):
     err = capsys.readouterr()[1]
     assert "rail" in err and len(err.strip().splitlines()) == 1
     # y reaches it in the slalom's turns: those rows are left out, the rest calibrated
-    assert main(["calibrate", str(tmp_path / "clip.parquet"), "--trainer", "linear", "--axes", "y", "--json",
-                 "--quiet"]) == 0
+    assert main(["calibrate", str(tmp_path / "clip.parquet"), "--trainer", "lm", "--axes", "y", "--json",
+                 "--save", str(tmp_path / "y.npz"), "--quiet"]) == 0
     info = json.loads(capsys.readouterr()[0])["info"]
-    assert sum(info["masked_rows"].values()) > 100
+    left = sum(info["masked_rows"].values())
+    assert left > 100
+    # apply leaves out the same rows: those of the raw axes the model reads (z's rail is not y's)
+    assert main(["apply", str(tmp_path / "y.npz"), str(tmp_path / "clip.parquet"), "--out", str(tmp_path / "c.parquet"),
+                 "--json", "--quiet"]) == 0
+    assert json.loads(capsys.readouterr()[0])["rows_left_out"] == left
 
 
 def test_beats_floor_is_flagged():

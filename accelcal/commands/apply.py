@@ -45,7 +45,7 @@ def run(args):
     from accelcal.calib import metrics
     from accelcal.calib.api import apply, load_drive
     from accelcal.calib.model import CalibrationModel
-    from accelcal.calib.protocol import parse_axes, truth_columns, usable_rows
+    from accelcal.calib.protocol import parse_axes, truth_columns, usable_for
     from accelcal.calib.uncertainty import coverage
 
     check_outputs([Output("--out", args.out, (".parquet", ".csv"))], inputs=[args.model, args.data])
@@ -60,7 +60,7 @@ def run(args):
     env = model.envelope(drive)
     # rows the model cannot calibrate (delayed inputs across a gap in t, a raw axis at its rail) are
     # left out of the written file, with every column of theirs, and counted
-    ok = usable_rows(drive, model.spec.max_delay if model.kind == "mlp" else 0)
+    ok = usable_for(drive, model.spec, model.axes)
     if ok is not None:
         drive = type(drive)({k: np.asarray(v)[ok] for k, v in drive.columns.items()}, drive.meta, drive.path)
         cols = {k: np.asarray(v)[ok] for k, v in cols.items()}

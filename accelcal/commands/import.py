@@ -92,6 +92,9 @@ def run(args):
 
     out = Path(args.out)
     check_outputs([Output("--out", out, (".parquet",))], inputs=[args.file])
+    if args.resample is not None and not (np.isfinite(args.resample) and args.resample > 0):
+        # before the findings are logged: a bad flag is one line
+        raise BadInput(f"{args.resample!r} must be a positive rate in Hz", field="--resample")
     params = parse_encoder(args.encoder) if args.encoder is not None else None
     drive = import_table(args.file, args.map)
     drive, findings = _check_time_and_channels(drive, args)
