@@ -150,11 +150,19 @@
     <motor name="torque_rr" joint="rr_spin" ctrlrange="-4000 4000"/>
   </actuator>
 
+  <custom>
+    <!-- the tyre's effective rolling radius r_eff = R - kappa * deflection, which the encoder wheel's spin follows
+         (a radial tyre: 0.1, MF-Tyre 6.1 at its nominal load; sim/vehicle/car.py DEFAULT_ROLLING_KAPPA) -->
+    <numeric name="tyre_rolling_kappa" data="0.1"/>
+  </custom>
+
   <sensor>
     <accelerometer name="imu_acc" site="imu"/>
     <gyro name="imu_gyro" site="imu"/>
     <framequat name="imu_quat" objtype="site" objname="imu"/>
     <framepos name="imu_pos" objtype="site" objname="imu"/>
+    <framelinvel name="imu_vel" objtype="site" objname="imu"/>
+    <framepos name="rl_hub_pos" objtype="site" objname="rl_hub"/>
     <framepos name="chassis_pos" objtype="body" objname="chassis"/>
     <framequat name="chassis_quat" objtype="body" objname="chassis"/>
     <framelinvel name="chassis_vel" objtype="body" objname="chassis"/>

@@ -128,14 +128,17 @@ def test_hills_and_banking_move_f_x_f_y_f_z_in_kinematic_mode():
 
 @pytest.fixture(scope="module")
 def brake_drive():
-    """Steady 0.6 g stop from 25 m/s (dynamic), the automotive sensor."""
+    """Steady 0.6 g stop from 25 m/s (dynamic), the automotive sensor, the encoder's rolling radius exact
+    (radius_spread 0: its error would add to the slip's)."""
     ref = manoeuvres.build("brake", None, {"decel": 0.6 * G}, 0)
-    return pipeline.generate_drive(ref, truth="dynamic", seed=0)
+    return pipeline.generate_drive(ref, truth="dynamic", seed=0, radius_spread=0.0)
 
 
 def test_braked_encoder_wheel_slips_a_few_per_cent(brake_drive):
-    """Issue 17: 1-4 % longitudinal slip at 0.6 g (measured 1.9 %), and the encoder's acceleration is
-    off by about slip x deceleration there (0.12 m/s^2 RMS against 0.03 at cruise)."""
+    """Issue 17: 1-4 % longitudinal slip at 0.6 g (measured 1.2 %; 1.9 % before issue 27 counted the unloaded
+    tyre's larger rolling radius as slip), and the encoder's acceleration is off by slip x deceleration
+    there, plus the rear tyres' unloading: r_eff grows by kappa dF / (k_t r0), 0.1 x 0.87 kN / 200 kN/m /
+    0.31 m = 0.14 %, in all (|s| + 0.0014) 5.9 m/s^2 (measured 0.080 against 0.076; 0.03 RMS at cruise)."""
     d = brake_drive
     t, slip = d["t"], d["slip"]
     cruise = (t > 0.5) & (t < 2.5)
@@ -144,6 +147,8 @@ def test_braked_encoder_wheel_slips_a_few_per_cent(brake_drive):
     assert 0.01 < -slip[braking].mean() < 0.04
     assert abs(slip[cruise].mean()) < 0.003
     err = d["a_enc"] - d["a_kin_x"]
+    expected = (-slip[braking].mean() + 0.0014) * 0.6 * G
+    assert 0.85 * expected < err[braking].mean() < 1.2 * expected, (err[braking].mean(), expected)
     rms = {k: float(np.sqrt(np.mean(err[m] ** 2))) for k, m in (("cruise", cruise), ("braking", braking))}
     assert rms["braking"] > 3 * rms["cruise"], rms
 

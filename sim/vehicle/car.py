@@ -10,7 +10,7 @@ enough to change the car.
 
 The model contract (names the code relies on): a free joint ``root`` on the body
 ``chassis`` whose origin is the centre of mass; a site ``imu``; sensors
-``imu_acc, imu_gyro, imu_quat, imu_pos, chassis_pos, chassis_quat, chassis_vel,
+``imu_acc, imu_gyro, imu_quat, imu_pos, imu_vel, rl_hub_pos, chassis_pos, chassis_quat, chassis_vel,
 rl_angle, rl_rate, rl_hub_vel, fl_steer_angle, fr_steer_angle, {fl,fr,rl,rr}_load`` (touch: the tyre's
 normal force); suspension slide joints
 ``{fl,fr,rl,rr}_susp``; spin hinges
@@ -38,9 +38,21 @@ DEFAULT_MODEL = "car"
 #: Default imu lever arm from the centre of mass (m, chassis frame): a console-mounted
 #: module ahead of, left of and above the CoM, so that rotation terms are visible.
 DEFAULT_LEVER_ARM = (0.40, 0.20, 0.15)
+#: The MJCF key (``<custom><numeric name=... data=.../></custom>``) of the tyre's effective rolling radius
+#: slope kappa: r_eff = R - kappa * deflection (the encoder wheel's spin, :func:`accelcal.sim.vehicle.tyre.radial_spin`).
+ROLLING_KAPPA_KEY = "tyre_rolling_kappa"
+#: kappa of a model without the key: the slope of MF-Tyre 6.1's effective rolling radius at its nominal load,
+#: F_reff + D_reff B_reff / (1 + B_reff^2) = 0.0739 + 0.2583 * 8.386 / (1 + 8.386^2) = 0.104 (Pacejka & Besselink,
+#: *Tire and Vehicle Dynamics*, 3rd ed., 2012, eq. A3.6, R_e = R_Omega - (F_z0 / C_z)(F_reff F_z / F_z0 +
+#: D_reff arctan(B_reff F_z / F_z0)), with F_z / C_z the deflection; B_reff, D_reff, F_reff = 8.386, 0.25826,
+#: 0.07394, the values of the MF 6.1 example tyre file as a public tyre library (TyreDyn) carries them as
+#: defaults, not checked against the book). 0.11 at this car's 0.92 F_z0 rear static load. A radial tyre's
+#: steel belt barely stretches, so its rolling radius moves with a tenth of the deflection, where
+#: MuJoCo's sphere rolls on R - deflection / 2 (kappa 0.5).
+DEFAULT_ROLLING_KAPPA = 0.1
 
 WHEELS = ("fl", "fr", "rl", "rr")
-SENSORS = ("imu_acc", "imu_gyro", "imu_quat", "imu_pos", "chassis_pos", "chassis_quat",
+SENSORS = ("imu_acc", "imu_gyro", "imu_quat", "imu_pos", "imu_vel", "rl_hub_pos", "chassis_pos", "chassis_quat",
            "chassis_vel", "rl_angle", "rl_rate", "rl_hub_vel", "fl_steer_angle", "fr_steer_angle",
            "fl_load", "fr_load", "rl_load", "rr_load")
 ACTUATORS = ("steer_fl", "steer_fr", "torque_fl", "torque_fr", "torque_rl", "torque_rr")
@@ -80,6 +92,8 @@ class VehicleParams:
     damper_c: float             # N s/m per corner
     unsprung_mass: float        # kg per corner (carrier, knuckle, wheel)
     tyre_k: float               # N/m, tyre radial stiffness per corner, measured: static load / sag
+    tyre_sag: float             # m, the rear-left tyre's radial deflection at rest (measured)
+    rolling_kappa: float        # d r_eff / d deflection of the tyre the encoder wheel is (ROLLING_KAPPA_KEY)
     tyre_c: float               # N s/m, tyre radial damping per corner (the contact's damping, same scale)
     arb_front: float            # N/m, front anti-roll bar as a spring on (z_left - z_right)
     arb_rear: float             # N/m, rear anti-roll bar
@@ -154,13 +168,27 @@ def _load_cached(path: str, _mtime: int, _size: int, lever: tuple, model_name: s
     spec = mujoco.MjSpec.from_file(path)
     spec.site("imu").pos = np.asarray(lever, dtype=float)
     model = spec.compile()
-    params = _read_params(model)
+    params = _read_params(model, _rolling_kappa(model, path))
     sl = {}
     for name in SENSORS:
         s = model.sensor(name)
         sl[name] = slice(int(s.adr[0]), int(s.adr[0] + s.dim[0]))
     act = {name: model.actuator(name).id for name in ACTUATORS}
     return Vehicle(VehicleConfig(model_name, lever), Path(path), model, params, sl, act)
+
+
+def _rolling_kappa(model, path: str) -> float:
+    """The MJCF's ``<custom><numeric name="tyre_rolling_kappa">``, or :data:`DEFAULT_ROLLING_KAPPA` without one;
+    BadInput naming the file and key when it is not one number in [0, 1]."""
+    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, ROLLING_KAPPA_KEY)
+    if i < 0:
+        return DEFAULT_ROLLING_KAPPA
+    a, n = int(model.numeric_adr[i]), int(model.numeric_size[i])
+    vals = model.numeric_data[a:a + n]
+    if n != 1 or not (math.isfinite(float(vals[0])) and 0.0 <= float(vals[0]) <= 1.0):
+        raise BadInput(f"must be one number in [0, 1] (the effective rolling radius's slope against the tyre's "
+                       f"deflection), got {vals.tolist()}", source=path, field=f"custom/numeric {ROLLING_KAPPA_KEY}")
+    return float(vals[0])
 
 
 def _validate_lever_arm(lever) -> tuple[float, float, float]:
@@ -214,7 +242,7 @@ def _check_contract(model, path: str) -> None:
             raise BadInput(f"tyre geom {model.geom(g).name!r} must be a sphere", source=path)
 
 
-def _read_params(model) -> VehicleParams:
+def _read_params(model, kappa: float) -> VehicleParams:
     d = mujoco.MjData(model)
     mujoco.mj_kinematics(model, d)
     mujoco.mj_comPos(model, d)          # subtree_com: the whole car's centre of mass
@@ -248,6 +276,8 @@ def _read_params(model) -> VehicleParams:
         wheelbase=float(front_x - rear_x),
         track=float(centre["fl"][1] - centre["fr"][1]),
         wheel_radius=rolling,
+        tyre_sag=sag,
+        rolling_kappa=kappa,
         tyre_radius=radius,
         cg_height=float(cg[2] - ground),
         com_height=float(com[2] - ground),

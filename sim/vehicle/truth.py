@@ -378,7 +378,9 @@ def _dynamic(spl, t, veh, hz, control_hz, bounds, road=None, ref_path=None, log=
                        field="control_hz")
     n_pre = int(round(PREROLL_S * hz / k)) * k
     n_rec = len(t)
-    n_ctrl = -(-(n_pre + n_rec) // k)
+    # one physics step past the last recorded row: the specific force of row j is read from the
+    # velocity step j -> j + 1 (:func:`_specific_force_of_motion`)
+    n_ctrl = -(-(n_pre + n_rec + 1) // k)
     t_all = (np.arange(n_ctrl * k + 1) - n_pre) / hz + t[0]
     ref = _control.ReferenceSignals.from_spline(spl, t_all, preroll_end=t[0])
     road_in, prof, road_z = None, None, 0.0
@@ -396,7 +398,8 @@ def _dynamic(spl, t, veh, hz, control_hz, bounds, road=None, ref_path=None, log=
         log["model"] = model
     rec = sensordata[n_pre:n_pre + n_rec]
     sl = veh.sensor_slices
-    f = rec[:, sl["imu_acc"]]
+    f = _specific_force_of_motion(sensordata[n_pre:n_pre + n_rec + 1, sl["imu_vel"]], rec[:, sl["imu_quat"]], hz,
+                                  -float(veh.model.opt.gravity[2]))
     w = rec[:, sl["imu_gyro"]]
     quat = rec[:, sl["imu_quat"]]
     pos = rec[:, sl["imu_pos"]]
@@ -406,8 +409,11 @@ def _dynamic(spl, t, veh, hz, control_hz, bounds, road=None, ref_path=None, log=
     v = np.hypot(cvel[:, 0], cvel[:, 1])
     steer_l, steer_r = rec[:, sl["fl_steer_angle"]][:, 0], rec[:, sl["fr_steer_angle"]][:, 0]
     steer = _control.bicycle_steer(steer_l, steer_r, veh.params)
-    wheel_angle = rec[:, sl["rl_angle"]][:, 0]
-    wheel_angle = wheel_angle - wheel_angle[0]
+    deflection = _tyre_deflection(model, rec[:, sl["rl_hub_pos"]],
+                                  None if road_in is None else tuple(a[n_pre:n_pre + n_rec] for a in road_in))
+    spin = _tyre.radial_spin(np.diff(rec[:, sl["rl_angle"]][:, 0]), 0.5 * (deflection[1:] + deflection[:-1]),
+                             veh.params.wheel_radius, veh.params.tyre_sag, veh.params.rolling_kappa)
+    wheel_angle = np.concatenate([[0.0], np.cumsum(spin)])
     a_kin = f - _gravity_in_frame(quat, -float(veh.model.opt.gravity[2]))
     # tracking errors against the reference at the same instants (recorded part only)
     rs = ref.at(slice(n_pre, n_pre + n_rec))
@@ -417,9 +423,13 @@ def _dynamic(spl, t, veh, hz, control_hz, bounds, road=None, ref_path=None, log=
                 "control_hz": float(control_hz), "preroll_s": n_pre / hz,
                 "bounds": {k_: float(v_) for k_, v_ in bounds.__dict__.items()}}
     roll, pitch, yaw = _euler_zyx(cquat)
-    # the encoder wheel's longitudinal slip: its rim speed omega r against its hub's forward speed
-    slip = _tyre.slip_ratio(rec[:, sl["rl_rate"]][:, 0] * veh.params.wheel_radius, rec[:, sl["rl_hub_vel"]][:, 0])
-    extra = {"pitch": pitch, "roll": roll, "lateral_error": lat, "speed_error": spd, "slip": slip}
+    # the encoder wheel's longitudinal slip: its rim speed omega r against its hub's forward speed, r the radius
+    # the simulated sphere rolls on at this deflection (tyre.radial_spin), so the load swing is not counted as slip
+    hub_speed = rec[:, sl["rl_hub_vel"]][:, 0]
+    rim = veh.params.wheel_radius - 0.5 * (deflection - veh.params.tyre_sag)
+    slip = _tyre.slip_ratio(rec[:, sl["rl_rate"]][:, 0] * rim, hub_speed)
+    extra = {"pitch": pitch, "roll": roll, "lateral_error": lat, "speed_error": spd, "slip": slip,
+             "deflection": deflection, "hub_speed": hub_speed}
     surface = {}
     if prof is not None:
         extra["grade"] = ref.grade[n_pre:n_pre + n_rec]
@@ -433,6 +443,49 @@ def _dynamic(spl, t, veh, hz, control_hz, bounds, road=None, ref_path=None, log=
     return Truth(t=t - t[0], f=f, a_kin=a_kin, w=w, pos=pos, quat=quat, v=v, steer=steer,
                  wheel_angle=wheel_angle, tracking=tracking, mode="dynamic", physics_hz=float(hz), extra=extra,
                  surface=surface)
+
+
+def _tyre_deflection(model, hub: np.ndarray, road) -> np.ndarray:
+    """The encoder tyre's radial deflection (m) at each step: its sphere's radius less the distance of the
+    wheel centre ``hub`` (N, 3, world) from its road patch's plane, the contact's penetration (models/car.xml:
+    the contact is the tyre). ``road``: that patch's ``(mocap_pos (N, 4, 3), mocap_quat (N, 4, 4))`` at the
+    same steps, or None for the model's level patch."""
+    radius = float(model.geom_size[model.geom("rl_tyre").id][0])
+    body = model.body("road_rl")
+    if road is None:
+        p = np.broadcast_to(model.body_pos[body.id], hub.shape)
+        q = np.broadcast_to(model.body_quat[body.id], (len(hub), 4))
+    else:
+        p, q = road[0][:, body.mocapid[0]], road[1][:, body.mocapid[0]]
+    normal = _rotation(np.ascontiguousarray(q))[:, :, 2]
+    return radius - np.einsum("ni,ni->n", normal, hub - p)
+
+
+def _specific_force_of_motion(vel: np.ndarray, quat: np.ndarray, hz: float, g: float) -> np.ndarray:
+    """The specific force of the integrated motion at the ``imu`` site, in the site frame: row j is
+    R_j^T ((v_{j+1} - v_j) hz + (0, 0, g)), ``vel`` (N + 1, 3) the site's world velocity at each physics step.
+
+    Why not MuJoCo's ``accelerometer``: it reads the *explicit* acceleration of the state (``qacc`` of
+    mj_forward), while the ``implicitfast`` integrator moves the car by the acceleration with the damping
+    forces taken implicitly, v_{j+1} = v_j + h (M - h D)^-1 f (MuJoCo documentation, Computation,
+    "Numerical integration"). With the suspension's 1.8 kN s/m on a 20 kg carrier, h D / M = 0.09 at
+    1 kHz: on a class C road the accelerometer disagreed with the second difference of the site's own
+    positions by 1.0-5.5 % of the signal's RMS (x 2.6, y 1.0, z 5.5 %, 100 Hz, country-road, main
+    23f60c5). The semi-implicit Euler step (p_{j+1} = p_j + h v_{j+1}) makes (v_{j+1} - v_j) / h exactly the
+    second central difference of the positions about step j, so this is the acceleration the car's
+    motion had there (Hairer, Lubich & Wanner, *Geometric Numerical Integration*, 2nd ed., 2006,
+    sec. I.1.2: the symplectic Euler method as a Stoermer-Verlet step)."""
+    a = np.diff(vel, axis=0) * hz
+    a[:, 2] += g
+    return np.einsum("nji,nj->ni", _rotation(quat), a)
+
+
+def _rotation(q: np.ndarray) -> np.ndarray:
+    """World-from-frame rotation matrices (N, 3, 3) of unit quaternions (N, 4, wxyz) (Shuster 1993, eq. 159)."""
+    w, x, y, z = q.T
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
 
 
 def _copy_model(m):

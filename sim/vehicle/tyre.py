@@ -37,7 +37,7 @@ couples the rows, so the stiffness it realises is not exactly ``b / R``: measure
 the slip velocity of the rear-left tyre), 0.64 of it on the 0.6 g stop and 0.45 sideways on
 the skidpad. ``P_KY1 = 30`` (C / F_z = 25 per unit slip at the static 3.7 kN, the upper part of the
 15-30 of passenger-car longitudinal slip stiffness) is chosen with that in mind; what the car shows
-(tests/test_road_truth.py): 1.9 % slip of the braked encoder wheel at 0.6 g, slip angles of 1.7 deg
+(tests/test_road_truth.py): 1.2 % slip of the braked encoder wheel at 0.6 g, slip angles of 1.7 deg
 front and 1.0 deg rear at 0.37 g (realised cornering coefficients 12.7 and 20.7 per radian; 10-20
 per radian is the passenger-car range, Pacejka 2012, sec. 1.2), understeer 2.0 deg/g. The same law
 gives the force a first-order relaxation of rate ``b``; ``b`` is capped at ``B_MAX`` (a stable explicit
@@ -121,3 +121,25 @@ class Schedule:
             if bi == bi:
                 sol[pid, 0] = 0.0
                 sol[pid, 1] = -bi * dmax
+
+
+def radial_spin(d_angle: np.ndarray, deflection: np.ndarray, rolling_radius: float, sag: float,
+                kappa: float) -> np.ndarray:
+    """The spin increments of a tyre whose effective rolling radius is r_eff = R - kappa * deflection, from
+    those of the simulated one, which rolls on R_s - deflection / 2.
+
+    MuJoCo puts a contact midway between the penetrating surfaces (checked on this car at rest: the
+    rear-left contact lies 0.3095723 m = R_s - delta / 2 from the sphere's centre at delta = 18.395 mm),
+    so the friction that rolls the sphere acts R_s - delta / 2 from its centre: the simulated wheel spins at omega = v (1 + slip) / (R_s - delta / 2)
+    (measured by issue 27: slope -0.499 of the rolling radius on the deflection). A radial tyre's belt
+    keeps its rolling radius far steadier, r_eff = R - kappa delta with kappa about 0.1
+    (:data:`accelcal.sim.vehicle.car.DEFAULT_ROLLING_KAPPA`). Both radii are written about the static
+    point (``rolling_radius`` r0 at ``sag`` delta0, the car's measured rolling radius), so the spin at
+    rest and its slip are the simulator's and only the load swing's modulation changes:
+
+        d_theta_tyre = d_theta (r0 - (delta - delta0) / 2) / (r0 - kappa (delta - delta0))
+
+    ``d_angle`` (N,) spin increments over the steps whose mean deflection is ``deflection`` (N,);
+    kappa = 0.5 returns them unchanged."""
+    dd = np.asarray(deflection, dtype=float) - sag
+    return np.asarray(d_angle, dtype=float) * (rolling_radius - 0.5 * dd) / (rolling_radius - kappa * dd)
