@@ -35,6 +35,16 @@ with ``--json``:
   builds a 2-million-sample problem and runs 2 LM epochs; ``peak_mem_2m_train_mb`` is
   the part added by training (peak minus the RSS just before it).
 
+* ``batched_speedup_b30``: wall time of 30 sequential ``train_lm`` calls over one
+  ``accelcal.calib.lm_batched.train_lm_batched`` call of the same 30 networks, the demo's calibration
+  (``accelcal demo``: ``taps`` features on x, y, z, 3 hidden units, the residual network with its fixed
+  skip part, 13 597 training rows of 3 power-ups with per-drive offsets, 2 400 validation rows, LM's
+  defaults: trainlm, max_fail 6), synthetic data of those sizes, weight seeds 0-29;
+  ``batched_over_floor``: the batch's wall ms per epoch (wall / mean epochs of its members) over one
+  ``torch.bmm(J^T, J)`` of [30, m, P] (J formed beforehand). Interleaved ``--batched-rounds``, the
+  fastest counts; ``batched`` holds the details (``--device cuda`` runs it on the GPU where there
+  is one, else ``"cuda": "not available"``; ``--batched-only`` runs nothing else).
+
 Ratios (``*_ratio``) are the numbers to compare: timings on a shared machine are noisy.
 Torch threads are set explicitly (``--threads``, default 1).
 """
@@ -56,9 +66,11 @@ from torch_levenberg_marquardt.training import LevenbergMarquardtModule
 
 from accelcal.calib.features import MinMax, resolve
 from accelcal.calib.first_order import AdamOptions, train_adam
+from accelcal.calib import drive_offsets
 from accelcal.calib.lm import LMOptions, train_lm
+from accelcal.calib.lm_batched import train_lm_batched
 from accelcal.calib.lsq import Problem
-from accelcal.calib.network import MLP, init_weights
+from accelcal.calib.network import MLP, init_output_lsq, init_weights
 from accelcal.calib.synthetic import synthetic_drive
 
 
@@ -260,6 +272,85 @@ def measure(name: str, args) -> dict:
     }
 
 
+#: the demo's calibration (out/demo/results.json, first_repeat.info: network [6, 3, 3], 51 parameters,
+#: n_train 13 597, n_val 2 400; training drives of 6 000, 4 000 and 6 000 rows, 85 % of each trained)
+DEMO_ROWS = (5100, 3400, 5097)
+DEMO_VAL = (900, 600, 900)
+
+
+def batched(args) -> dict:
+    """``batched_speedup_b30`` and ``batched_over_floor`` (module docstring) on ``args.device``."""
+    if args.device == "cuda" and not torch.cuda.is_available():
+        return {"cuda": "not available"}
+    dev, B = args.device, 30
+    n, n_val = sum(DEMO_ROWS), sum(DEMO_VAL)
+    X, T = data(n + n_val, features="taps", axes=("x", "y", "z"))
+    lab = np.repeat(np.arange(3), DEMO_ROWS)
+    lab_val = np.repeat(np.arange(3), DEMO_VAL)
+    net = MLP((X.shape[1], 3, T.shape[1]), skip=True, clamp=True, fixed_skip=True)
+    prob = Problem(net, X[:n], T[:n], device=dev, groups=lab)
+    val = Problem(net, X[n:], T[n:], device=dev, groups=lab_val)
+    p0s = [init_output_lsq(net, init_weights(net, torch.Generator().manual_seed(s)).to(dev),
+                           drive_offsets.within(prob.X, lab), drive_offsets.within(prob.T, lab)) for s in range(B)]
+    opts = LMOptions()
+
+    def sync():
+        if dev == "cuda":
+            torch.cuda.synchronize()
+
+    def sequential():
+        sync()
+        t0 = time.perf_counter()
+        res = [train_lm(prob, p, opts, val=val) for p in p0s]
+        sync()
+        return time.perf_counter() - t0, res
+
+    def together():
+        sync()
+        t0 = time.perf_counter()
+        res = train_lm_batched([prob] * B, p0s, opts, vals=[val] * B)
+        sync()
+        return time.perf_counter() - t0, res
+
+    _, JT = net.forward_jacobian_t(p0s[0], prob.X)
+    J = JT.T.contiguous().expand(B, -1, -1).contiguous()
+    del JT
+
+    def floor():
+        sync()
+        t0 = time.perf_counter()
+        torch.bmm(J.transpose(1, 2), J)
+        sync()
+        return time.perf_counter() - t0
+
+    seq_s, bat_s, floor_s = [], [], []
+    for _ in range(args.batched_rounds):
+        floor_s.append(min(floor() for _ in range(3)))
+        t, seq = sequential()
+        seq_s.append(t)
+        t, bat = together()
+        bat_s.append(t)
+    epochs = [r.iterations for r in bat]
+    mean_epochs = float(np.mean(epochs))
+    per_epoch_ms = min(bat_s) / mean_epochs * 1e3
+    worst = max(float((a.params - b.params).abs().max() / b.params.abs().max()) for a, b in zip(bat, seq))
+    return {
+        "batched_speedup_b30": min(seq_s) / min(bat_s),
+        "batched_over_floor": per_epoch_ms / (min(floor_s) * 1e3),
+        "batched": {
+            "device": dev, "threads": torch.get_num_threads(), "B": B, "network": list(net.sizes),
+            "n_params": net.n_params, "residuals": prob.m, "val_rows": n_val, "power_ups": 3,
+            "sequential_s": seq_s, "batched_s": bat_s, "jtj_bmm_floor_ms": [f * 1e3 for f in floor_s],
+            "batched_ms_per_epoch": per_epoch_ms, "sequential_ms_per_epoch": min(seq_s) / sum(epochs) * 1e3,
+            "epochs": epochs, "stops": sorted({r.stop_reason for r in bat}),
+            "same_stops_and_epochs": all((a.stop_reason, a.iterations) == (b.stop_reason, b.iterations)
+                                         for a, b in zip(bat, seq)),
+            "max_rel_param_diff": worst,
+            "per_epoch": "batched wall / mean epochs of the 30 members (members leave the batch when they stop)",
+        },
+    }
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
@@ -277,8 +368,15 @@ def main(argv=None):
                     help="scipy's evaluations on the other networks (slow on large Jacobians)")
     ap.add_argument("--configs", default=",".join(CONFIGS), help=f"networks to measure (of {', '.join(CONFIGS)}); "
                     "the first one gives the top-level keys")
+    ap.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="device of the batched-LM timing")
+    ap.add_argument("--batched-rounds", type=int, default=3, help="interleaved rounds of the batched-LM timing")
+    ap.add_argument("--batched-only", action="store_true", help="only the batched-LM keys")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
+    if args.batched_only:
+        out = batched(args)
+        print(json.dumps(out) if args.json else json.dumps(out, indent=2))
+        return
     names = [c for c in args.configs.split(",") if c]
     unknown = [c for c in names if c not in CONFIGS]
     if unknown or not names:
@@ -297,6 +395,7 @@ def main(argv=None):
             else r["scipy_over_ours_to_target"] >= goals["scipy_over_ours_min"]}
     first = configs[names[0]]
     out = {k: v for k, v in first.items()}
+    out.update(batched(args))
     out["config"] = names[0]
     out["peak_mem_2m_mb"] = None if mem is None else mem["peak_mb"]
     out["goals"] = goals
