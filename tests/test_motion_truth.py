@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy import signal
-
-from accelcal.cli import main
 from accelcal.sim.path.scenario import reference_path
 from accelcal.sim.vehicle import car
 from accelcal.sim.vehicle.truth import compute_truth
 from accelcal.sim.vehicle.tyre import radial_spin
+from scipy import signal
+
+from accelcal.cli import main
 
 HZ = 1000.0
 CAR_XML = Path(car.MODELS_DIR) / "car.xml"
