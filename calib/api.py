@@ -52,6 +52,7 @@ from accelcal.core.progress import progress
 
 from accelcal.calib import drive_offsets as _offsets
 from accelcal.calib import metrics, uncertainty
+from accelcal.calib import levelling as _levelling
 from accelcal.calib import online as _online
 from accelcal.calib.features import FeatureSpec, MinMax, resolve
 from accelcal.calib.fir import fir_params
@@ -90,7 +91,8 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
               floor: Floor | None = None, timing: str = "band", allow_other_unit: bool = False,
               with_uncertainty: bool = True, turn_on_sigma=None, online: str = "none",
               gravity: float = STANDARD_GRAVITY, drive_offsets: bool = True,
-              allow_same_drive: bool = False, encoder_ends_s: float | None = None) -> CalibrationReport:
+              allow_same_drive: bool = False, encoder_ends_s: float | None = None,
+              level: str = "none") -> CalibrationReport:
     """Train the requested calibrators on ``train`` drives and evaluate them on test data.
 
     Parameters
@@ -99,6 +101,9 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
         into train / validation (/ test, when ``test`` is None) blocks.
     trainers : names from :data:`accelcal.calib.registry.TRAINERS` or ``"all"``.
     reference : ``truth`` | ``kinematic`` | ``encoder`` (see :mod:`accelcal.calib.protocol`).
+    level : ``none`` | ``gyro``: with ``reference="encoder"``, level the encoder's acceleration by the pitch
+        the drive's gyro gives (:mod:`accelcal.calib.levelling`): trained on that specific force estimate
+        and scored against the specific force (``info["level"]`` says what it removed per drive).
     encoder_ends_s : with ``reference="encoder"``, the first and last seconds of each training drive
         left out of training and validation (:func:`accelcal.calib.protocol.encoder_ends`); None: 1 s
         (``ENCODER_ENDS_S``), 0 keeps them; ``info["encoder_ends"]``.
@@ -192,11 +197,17 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
                        "(turn_on_sigma, --turn-on-sigma) and the models' uncertainty", field="--online")
     axes = parse_axes(axes)
     device = check_device(device)
-    columns = truth_columns(reference, axes, timing)   # names and timing checked before any drive is read
+    level = _levelling.check_level(level)
+    columns = truth_columns(reference, axes, timing, level=level)   # names and timing checked before any drive is read
     ends_s = _encoder_ends_s(encoder_ends_s, reference)
     if not train:
         raise BadInput("no training drive given", field="DRIVE")
-    columns = truth_columns(reference, axes, timing, [*train, *(test or [])])
+    levelled = None
+    if level == "gyro":
+        train, lv_train = _level(train, gravity, 0)
+        test, lv_test = (None, []) if test is None else _level(test, gravity, len(train))
+        levelled = {"method": level, "tau_s": _levelling.TAU_S, "train": lv_train, "test": lv_test}
+    columns = truth_columns(reference, axes, timing, [*train, *(test or [])], level=level)
     hidden = tuple(int(h) for h in hidden)
     if any(h < 1 for h in hidden):
         raise BadInput(f"hidden layer sizes must be >= 1, got {list(hidden)}", field="hidden")
@@ -288,6 +299,7 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
             "masked_rows": {k: v for k, v in ((drive_name(d, i), masked_rows(d, spec, axes))
                                               for i, d in enumerate([*train, *(test or [])])) if v},
             "attitude": _attitude(train, reference, axes),
+            "level": levelled,
             "encoder_ends": None if not ends_s else {
                 "seconds": ends_s, "rows": {drive_name(d, i): int((~encoder_ends(d, columns, ends_s)).sum())
                                             for i, d in enumerate(train)}},
@@ -353,6 +365,17 @@ def _attitude(train, reference: str, axes) -> dict | None:
                                  "pitch_gradient_deg_per_g": att.get("pitch_gradient_deg_per_g"),
                                  "roll_gradient_deg_per_g": att.get("roll_gradient_deg_per_g")}
     return out or None
+
+
+def _level(drives, gravity: float, first: int):
+    """The drives with the levelled encoder column, and what levelling did to each (name, pitch, correction)."""
+    out, what = [], []
+    for i, d in enumerate(drives):
+        where = drive_name(d, first + i)
+        ld, info = _levelling.level(d, gravity, where)
+        out.append(ld)
+        what.append({"drive": where, **info})
+    return out, what
 
 
 def _encoder_ends_s(value, reference: str) -> float:

@@ -43,6 +43,8 @@ from accelcal.core.errors import BadInput
 from accelcal.core.quality import usable_rows as _usable
 from accelcal.core.vocab import AXES, REFERENCES, TIMINGS
 
+from accelcal.calib.levelling import COLUMN as LEVEL_COLUMN
+
 DEFAULT_FRACTIONS = (0.70, 0.15, 0.15)
 FRACTIONS_WITH_TEST = (0.85, 0.15, 0.0)
 #: Which truth the outputs are trained on and scored against (module docstring).
@@ -61,9 +63,13 @@ def parse_axes(axes) -> tuple[str, ...]:
     return tuple(a for a in AXES if a in items)
 
 
-def reference_columns(reference: str, axes: tuple[str, ...]) -> tuple[list[str], list[str]]:
+def reference_columns(reference: str, axes: tuple[str, ...], level: str = "none") -> tuple[list[str], list[str]]:
     """(target columns, truth columns) for ``reference`` and ``axes``, instantaneous truth
-    (:func:`truth_columns` picks the band-limited one where the drives carry it)."""
+    (:func:`truth_columns` picks the band-limited one where the drives carry it). ``level="gyro"``
+    (encoder only): the levelled encoder (:mod:`accelcal.calib.levelling`), a specific force, scored
+    against the specific force."""
+    if level != "none" and reference != "encoder":
+        raise BadInput(f"--level {level} levels the encoder reference; got --reference {reference}", field="--level")
     if reference not in REFERENCES:
         raise BadInput(f"reference {reference!r} is not one of {', '.join(REFERENCES)}", field="--reference")
     if reference == "truth":
@@ -73,6 +79,8 @@ def reference_columns(reference: str, axes: tuple[str, ...]) -> tuple[list[str],
     if axes != ("x",):
         raise BadInput(f"reference 'encoder' gives the longitudinal (x) acceleration only; axes {''.join(axes)!r} "
                        "need --reference truth or kinematic", field="--axes")
+    if level == "gyro":
+        return [LEVEL_COLUMN], ["f_true_x"]
     return ["a_enc"], ["a_kin_x"]
 
 
@@ -102,13 +110,13 @@ def column_prefix(column: str) -> str:
     return head if head and axis in AXES else column
 
 
-def truth_columns(reference: str, axes: tuple[str, ...], timing: str = "band", drives=()) -> Columns:
+def truth_columns(reference: str, axes: tuple[str, ...], timing: str = "band", drives=(), level: str = "none") -> Columns:
     """Target and truth columns for ``reference``, ``axes`` and ``timing`` (``band`` | ``instant``),
     taking the best truth EVERY drive of the call has (module docstring): band-limited if asked
     for and present, else instantaneous, else (a recording) the reference itself."""
     if timing not in TIMINGS:
         raise BadInput(f"timing {timing!r} is not one of {', '.join(TIMINGS)}", field="--timing")
-    target, truth = reference_columns(reference, axes)
+    target, truth = reference_columns(reference, axes, level)
     named = [(drive_name(d, i), d) for i, d in enumerate(drives)]
     note = None
     if timing == "band":
@@ -220,7 +228,7 @@ def encoder_ends(drive, columns: Columns, ends_s: float) -> np.ndarray | None:
     -6.2 m/s^2 at t = 0.02 s, 1.27 m/s^2 RMS over the first 3 s against 0.04-0.06 later); a logger's
     start-up and shutdown are no better. ``ENDS_S`` (1 s) is the span the drive metadata reports the
     encoder's error over apart (:data:`ENCODER_ENDS_S`)."""
-    if not ends_s or "a_enc" not in columns.target:
+    if not ends_s or not {"a_enc", LEVEL_COLUMN} & set(columns.target):
         return None
     t = np.asarray(drive["t"], dtype=np.float64)
     return (t >= t[0] + ends_s) & (t <= t[-1] - ends_s)

@@ -111,6 +111,12 @@ class CalibrationReport:
             if parts:
                 lines.append("ATTITUDE: against this reference a fitted scale also holds gravity through the car's "
                              "pitch and roll, not the sensor's: " + "; ".join(parts))
+        lv = self.info.get("level")
+        if lv:
+            each = ", ".join(f"{x['drive']}: {x['pitch_rms_deg']:.2f} deg, {x['correction_rms']:.3f} m/s^2"
+                             for x in lv["train"])
+            lines.append(f"LEVELLED the encoder by the gyro's pitch (tau {lv['tau_s']:g} s; RMS pitch and correction "
+                         f"per training drive: {each}): trained on a specific force, scored against f")
         ends = self.info.get("encoder_ends")
         if ends:
             n = sum(ends["rows"].values())

@@ -120,6 +120,10 @@ def add_arguments(p):
     p.add_argument("--encoder-ends", type=float, default=None, metavar="S",
                    help="with --reference encoder: seconds at each end of every training drive left out of "
                         "training (default 1: the encoder's smoothing derivative is off there; 0 keeps them)")
+    p.add_argument("--level", default="none", choices=("none", "gyro"),
+                   help="with --reference encoder: gyro levels the encoder's acceleration by the pitch the part's "
+                        "gyro gives (a_enc - g sin(pitch), leaky-integrated y rate), so the fitted scale does not "
+                        "absorb the car's pitch; trained on that specific force and scored against f_band_x")
     p.add_argument("--allow-same-drive", action="store_true",
                    help="accept a --test drive that is a training drive (the same file or simulated drive): "
                         "refused by default, since its rows are ones the fit has seen; every row then says same_drive")
@@ -229,7 +233,7 @@ def run(args):
                          floor=oracle_floor, timing=args.timing, allow_other_unit=args.allow_other_unit,
                          turn_on_sigma=turn_on, online=args.online, gravity=gravity,
                          drive_offsets=not args.no_drive_offsets, allow_same_drive=args.allow_same_drive,
-                         encoder_ends_s=args.encoder_ends)
+                         encoder_ends_s=args.encoder_ends, level=args.level)
                for s in seeds]
     report = reports[0]   # the first seed's: its model is saved, plotted and recorded
     summary = aggregate(reports, [{"seed": s} for s in seeds])
