@@ -36,3 +36,25 @@ def sim_drive(drive_columns):
 
     return Drive(drive_columns, {"scenario": "unit-test", "seed": 0, "vehicle": "none",
                                  "sensor": {"preset": "ideal"}, "source": "sim"})
+
+
+def _same_numbers(a, b, rel: float = 1e-12, path: str = "") -> list[str]:
+    """Where two JSON results differ, wall-clock keys (``*seconds*``, ``wall*``) left out and floats equal to
+    ``rel``: a result scheduled differently (a worker pool) must give the same numbers, and BLAS in a process
+    with other threads may differ in the last bit of a long sum (1e-16 relative)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        keys = [k for k in {**a, **b} if not ("seconds" in k or k.startswith("wall"))]
+        return [d for k in keys for d in _same_numbers(a.get(k), b.get(k), rel, f"{path}/{k}")]
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return [f"{path}: lengths {len(a)} and {len(b)}"]
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _same_numbers(x, y, rel, f"{path}[{i}]")]
+    if isinstance(a, float) and isinstance(b, float):
+        return [] if a == b or abs(a - b) <= rel * max(abs(a), abs(b)) else [f"{path}: {a!r} != {b!r}"]
+    return [] if a == b else [f"{path}: {a!r} != {b!r}"]
+
+
+@pytest.fixture
+def same_numbers():
+    """``same_numbers(a, b)`` -> the list of paths where the two results differ (empty: the same)."""
+    return _same_numbers

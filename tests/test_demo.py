@@ -9,14 +9,30 @@ from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput
 from accelcal.evaluate.demo_config import DemoConfig
 
+DEMO_ARGS = ["--duration", "8", "--repeats", "2", "--trainers", "lm,gn,fir", "--json"]
+
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
+    """On two worker processes (the drives and the repeats' fits side by side)."""
     out = tmp_path_factory.mktemp("demo") / "d"
-    rc = main(["demo", "--out", str(out), "--duration", "8", "--repeats", "2", "--trainers", "lm,gn,fir",
-               "--json"])
+    rc = main(["demo", "--out", str(out), *DEMO_ARGS, "--workers", "2"])
     assert rc == 0
     return out, json.loads((out / "results.json").read_text())
+
+
+def test_the_worker_pool_changes_no_number(demo, tmp_path, same_numbers):
+    """Issue 28: the pool is a schedule, not a method: the serial run in this process gives the same
+    table and the same numbers, bit for bit (every fit is single-threaded and seeded in either case)."""
+    out = tmp_path / "serial"
+    assert main(["demo", "--out", str(out), *DEMO_ARGS, "--workers", "1"]) == 0
+    serial = json.loads((out / "results.json").read_text())
+    pooled = demo[1]
+    assert pooled["timings"]["workers"] == 2 and serial["timings"]["workers"] == 1
+    assert serial["table"] == pooled["table"]
+    assert same_numbers(serial["results"], pooled["results"]) == []
+    assert same_numbers(serial["repeats"], pooled["repeats"]) == []
+
 
 
 def test_demo_writes_every_output_and_the_repeat_summary(demo):
@@ -58,7 +74,7 @@ def test_demo_tests_on_unseen_independent_drives_of_one_unit(demo):
 def test_demo_config_seed_mapping_and_bad_input(tmp_path, capsys):
     assert DemoConfig(seed=3).seeds(2) == {"unit_seed": 3, "drive_seed": 7, "weights_seed": 7}
     for kw, field in (({"repeats": 0}, "--repeats"), ({"test": "highway"}, "--test"), ({"train": ()}, "--train"),
-                      ({"duration": -1.0}, "--duration"), ({"seed": -1}, "--seed")):
+                      ({"duration": -1.0}, "--duration"), ({"seed": -1}, "--seed"), ({"workers": 0}, "--workers")):
         with pytest.raises(BadInput) as e:
             DemoConfig(out=tmp_path / "x", **kw).validate()
         assert e.value.field == field

@@ -161,3 +161,14 @@ def test_paper_ten_seed_table(capsys):
     assert rows["gd"]["rmse_mean"] > 2 * rows["lm"]["rmse_mean"]
     assert res["lm_wins_gn"] is not None and res["lm_wins_fir"] is not None
     assert "10 seed(s)" in res["verdict"]
+
+
+
+def test_paper_on_two_workers_is_the_serial_table(capsys, same_numbers):
+    """Issue 28: the seeds side by side on the sweeps' pool give the serial loop's numbers (to 1e-12: BLAS)."""
+    res = {}
+    for w in ("1", "2"):
+        assert main(["paper", "--json", "--seeds", "3,5", "--duration", "20", "--workers", w]) == 0
+        res[w] = json.loads(capsys.readouterr()[0])
+    assert same_numbers(res["1"]["per_seed"], res["2"]["per_seed"]) == []
+    assert res["1"]["verdict"] == res["2"]["verdict"]

@@ -43,6 +43,10 @@ def add_arguments(p):
                         "none: offline only; see `accelcal calibrate --help`)")
     p.add_argument("--hidden", default=",".join(str(h) for h in d.hidden),
                    help=f"hidden layer sizes (default {','.join(str(h) for h in d.hidden)})")
+    p.add_argument("--workers", type=int, default=d.workers,
+                   help=f"processes that make the drives and fit the repeats side by side (default {d.workers}: "
+                        "this machine's cores, at most 2); 1 runs everything in this process. The numbers do "
+                        "not depend on it")
 
 
 def run(args):
@@ -54,7 +58,7 @@ def run(args):
                      test=args.test, sensor=args.sensor, truth=args.truth, duration=args.duration,
                      seed=args.seed, repeats=args.repeats, reference=args.reference, timing=args.timing,
                      axes=args.axes, trainers=args.trainers, features=args.features,
-                     hidden=parse_hidden(args.hidden), online=args.online)
+                     hidden=parse_hidden(args.hidden), online=args.online, workers=args.workers)
     demo = run_demo(cfg)
     # the demo's recording shows its test drive, which no model trained on: all of it is test
     save_drive_recording(demo.drive, demo.recording, models=demo.report.models,

@@ -1,6 +1,8 @@
 """`accelcal paper`: the paper's Table 1 (LM vs Newton vs gradient descent) over seeds, on independent test drives."""
 from __future__ import annotations
 
+import os
+
 from accelcal.core.vocab import REFERENCES, TIMINGS
 
 HELP = "the paper's Table 1 (LM vs Newton vs gradient descent) over seeds, tested on independent drives"
@@ -29,6 +31,9 @@ def add_arguments(p):
     p.add_argument("--gn-rtol", type=float, default=None,
                    help="Gauss-Newton's pseudo-inverse cut-off relative to the largest eigenvalue of J^T J "
                         "(default: the standard P*eps of scipy.linalg.pinvh / MATLAB pinv)")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="K",
+                   help="processes that run the seeds side by side (default: this machine's cores, at most 2); "
+                        "1 runs them in this process. The numbers do not depend on it")
     p.add_argument("--timing", default="instant", choices=TIMINGS,
                    help="truth to train on and score against: instantaneous (default, the protocol of the "
                         "reproduced table) or band-limited (see `accelcal calibrate --help`)")
@@ -44,7 +49,7 @@ def run(args):
     seeds = parse_seeds(args.repeat, args.seeds, args.seed)
     result, reports = table(seeds, reference=args.reference, timing=args.timing, gn_rtol=args.gn_rtol,
                             scenario=args.scenario, duration=args.duration, cache=Cache(),
-                            keep_reports=bool(args.plot))
+                            keep_reports=bool(args.plot), workers=args.workers)
     if args.plot:
         plot_paper(reports, result, args.plot)
         result["plot"] = str(args.plot)

@@ -27,6 +27,7 @@ the recording there, and :func:`finish_demo` writes ``results.json``, which name
 """
 from __future__ import annotations
 
+import concurrent.futures as cf
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +45,7 @@ from accelcal.evaluate.datasheet import turn_on_sigma
 from accelcal.evaluate.demo_config import DemoConfig
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.evaluate.repeat import RepeatReport, aggregate
+from accelcal.evaluate.stress.run import LocalPool
 from accelcal.sim.pipeline import generate_drive
 
 
@@ -71,35 +73,100 @@ def _drive(cfg: DemoConfig, scenario: str, seeds: dict, cache: Cache) -> Drive:
                           seed=seeds["drive_seed"], unit_seed=seeds["unit_seed"], cache=cache)
 
 
-def run_demo(cfg: DemoConfig) -> DemoRun:
-    """Generate every repeat's drives, train and score every trainer, write every output but the recording."""
-    cfg = cfg.validate()
-    cfg.out.mkdir(parents=True, exist_ok=True)
-    timings = {"drive_s": 0.0, "calibrate_s": 0.0}
+def _calibrate(cfg: DemoConfig, train: list, test: Drive, seeds: dict, turn_on) -> CalibrationReport:
+    return calibrate(train, trainers=cfg.trainers, reference=cfg.reference, axes=cfg.axes,
+                     features=cfg.features, hidden=cfg.hidden, test=[test],
+                     seed=seeds["weights_seed"], floor=oracle_floor, timing=cfg.timing, turn_on_sigma=turn_on)
+
+
+def _drive_task(task) -> Drive:
+    """A worker's drive (module-level: the spawn pool pickles it by name); the cache is the default folder."""
+    cfg, scenario, seeds = task
+    return _drive(cfg, scenario, seeds, Cache())
+
+
+def _calibrate_task(task) -> CalibrationReport:
+    return _calibrate(*task)
+
+
+def _run_serial(cfg: DemoConfig, turn_on, timings: dict) -> list[tuple[list, Drive, CalibrationReport]]:
+    """Every repeat in this process, one after another: the reference :func:`_run_pool` must equal."""
     cache = Cache()
-    t0 = time.perf_counter()
-    reports, labels, tests, first_test = [], [], [], None
-    # the datasheet's turn-on repeatability: what a user knows about the next power cycle's bias
-    turn_on = turn_on_sigma(cfg.sensor, cfg.axes)
+    out = []
     for r in range(cfg.repeats):
         seeds = cfg.seeds(r)
-        log(f"demo: repeat {r + 1}/{cfg.repeats}: training on {'+'.join(cfg.train)}, testing on {cfg.test} "
-            f"({cfg.truth} truth, '{cfg.sensor}' unit {seeds['unit_seed']}, drive seed {seeds['drive_seed']})")
+        _announce(cfg, r, seeds)
         t = time.perf_counter()
         train = [_drive(cfg, s, seeds, cache) for s in cfg.train]
         test = _drive(cfg, cfg.test, seeds, cache)
         timings["drive_s"] += time.perf_counter() - t
         t = time.perf_counter()
-        reports.append(calibrate(train, trainers=cfg.trainers, reference=cfg.reference, axes=cfg.axes,
-                                 features=cfg.features, hidden=cfg.hidden, test=[test],
-                                 seed=seeds["weights_seed"], floor=oracle_floor, timing=cfg.timing,
-                                 turn_on_sigma=turn_on))
+        out.append((train, test, _calibrate(cfg, train, test, seeds, turn_on)))
         timings["calibrate_s"] += time.perf_counter() - t
+    return out
+
+
+def _run_pool(cfg: DemoConfig, turn_on, timings: dict) -> list[tuple[list, Drive, CalibrationReport]]:
+    """The repeats on ``cfg.workers`` processes: every drive is submitted first (repeat by repeat, so the
+    manoeuvres that drive one path at every seed find their truth cached), and a repeat's fit as soon as
+    its drives are in; the fits are deterministic and single-threaded in either case, so the reports are
+    those of :func:`_run_serial`. ``timings``: ``drive_s`` the wall time until the last drive was in,
+    ``calibrate_s`` the rest."""
+    t0 = time.perf_counter()
+    pool = LocalPool(cfg.workers)
+    try:
+        drives, fits, waiting = {}, {}, {}
+        for r in range(cfg.repeats):
+            seeds = cfg.seeds(r)
+            _announce(cfg, r, seeds)
+            for j, s in enumerate((*cfg.train, cfg.test)):
+                waiting[pool.pool.submit(_drive_task, (cfg, s, seeds))] = ("drive", r, j)
+        n_drives = len(cfg.train) + 1
+        while waiting:
+            done, _ = cf.wait(waiting, return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                kind, r, j = waiting.pop(fut)
+                if kind == "fit":
+                    fits[r] = fut.result()
+                    continue
+                drives[r, j] = fut.result()
+                if all((r, i) in drives for i in range(n_drives)):
+                    if len(drives) == cfg.repeats * n_drives:
+                        timings["drive_s"] = time.perf_counter() - t0
+                    train = [drives[r, i] for i in range(n_drives - 1)]
+                    waiting[pool.pool.submit(_calibrate_task, (cfg, train, drives[r, n_drives - 1], cfg.seeds(r),
+                                                               turn_on))] = ("fit", r, 0)
+    except cf.process.BrokenProcessPool:
+        raise RuntimeError("a demo worker process died (out of memory? a crash in native code?); rerun with "
+                           "--workers 1") from None
+    finally:
+        pool.close()
+    timings["calibrate_s"] = time.perf_counter() - t0 - timings["drive_s"]
+    return [([drives[r, i] for i in range(n_drives - 1)], drives[r, n_drives - 1], fits[r]) for r in range(cfg.repeats)]
+
+
+def _announce(cfg: DemoConfig, r: int, seeds: dict) -> None:
+    log(f"demo: repeat {r + 1}/{cfg.repeats}: training on {'+'.join(cfg.train)}, testing on {cfg.test} "
+        f"({cfg.truth} truth, '{cfg.sensor}' unit {seeds['unit_seed']}, drive seed {seeds['drive_seed']})")
+
+
+def run_demo(cfg: DemoConfig) -> DemoRun:
+    """Generate every repeat's drives, train and score every trainer, write every output but the recording."""
+    cfg = cfg.validate()
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    timings = {"drive_s": 0.0, "calibrate_s": 0.0, "workers": cfg.workers}
+    t0 = time.perf_counter()
+    # the datasheet's turn-on repeatability: what a user knows about the next power cycle's bias
+    turn_on = turn_on_sigma(cfg.sensor, cfg.axes)
+    runs = (_run_pool if cfg.workers > 1 else _run_serial)(cfg, turn_on, timings)
+    reports, labels, tests = [], [], []
+    for r, (train, test, report) in enumerate(runs):
+        seeds = cfg.seeds(r)
+        reports.append(report)
         labels.append({"repeat": r, **seeds, "label": f"seed {seeds['drive_seed']}",
                        "train": [_describe(d) for d in train], "test": [_describe(test)]})
         tests.append(test)
-        if first_test is None:
-            first_test = test
+    first_test = tests[0]
     summary = aggregate(reports, labels)
     # the online protocol on the same models (no retraining): what a causal estimate of each test
     # drive's new power-up offset buys over the static map

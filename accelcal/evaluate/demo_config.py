@@ -12,6 +12,7 @@ tested on highway's last block, where the car cruises: x and y truth near 0.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +40,9 @@ class DemoConfig:
     #: the online protocol beside the offline one (accelcal.calib.online): the same models, each test
     #: output corrected by a causal estimate of the new power-up's offset; "none" shows offline only
     online: str = "standstill"
+    #: processes that make the drives and fit the repeats side by side (the sweeps' spawn pool, one BLAS
+    #: thread each); 1: everything in this process, one after another (the reference the tests compare with)
+    workers: int = min(2, os.cpu_count() or 1)
 
     def validate(self) -> "DemoConfig":
         if self.duration is not None and not (self.duration > 0):
@@ -54,6 +58,8 @@ class DemoConfig:
             raise BadInput(f"test scenario {self.test!r} is also a training scenario; the demo tests on a "
                            "scenario it has not trained on", field="--test")
         check_method(self.online)
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
+            raise BadInput(f"workers {self.workers!r} must be an integer >= 1", field="--workers")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise BadInput(f"seed {self.seed!r} must be an integer >= 0", field="--seed")
         return self

@@ -52,6 +52,7 @@ from accelcal.calib.registry import TRAINERS
 from accelcal.evaluate.datasheet import drive_turn_on_sigma
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.evaluate.stats import fmt, summarize, win_rate
+from accelcal.evaluate.stress.run import LocalPool
 from accelcal.sim.pipeline import generate_drive
 
 #: The paper's Table 1: trainer -> (test RMSE in m/s^2, iterations).
@@ -240,28 +241,60 @@ def _it(row: dict) -> str:
     return "-" if it is None else f"{it:.0f} iterations ({tp:.0f} trial passes)"
 
 
+def _seed_task(task) -> tuple[dict, object]:
+    """One seed in a pool worker (module-level: the spawn pool pickles it by name)."""
+    s, reference, timing, gn_rtol, scenario, duration, cache, sweep = task
+    pair = seed_drives(s, scenario=scenario, duration=duration, cache=cache)
+    return run_seed(s, reference=reference, timing=timing, gn_rtol=gn_rtol, drives=pair, sweep=sweep)
+
+
+def _log_seed(rec: dict, done: int, total: int, t0: float, ts: float | None) -> None:
+    m = rec["methods"]
+    took = "" if ts is None else f" {time.perf_counter() - ts:.1f} s"
+    elapsed = time.perf_counter() - t0
+    log(f"paper: seed {rec['seed']} ({done}/{total}){took}: LM {m['lm']['rmse']:.4f} GN {m['gn']['rmse']:.4f} "
+        f"GD {m['gd']['rmse']:.4f} fir {m['fir']['rmse']:.4f}; ETA {elapsed / done * (total - done):.0f} s")
+
+
 def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "instant", gn_rtol: float | None = None,
           scenario: str = PAPER_SCENARIO, duration: float | None = None, cache=None,
           drives: Callable[[int], tuple] | None = None, sweep: Sequence[float] = GN_RTOL_SWEEP,
-          keep_reports: bool = False) -> tuple[dict, list]:
+          keep_reports: bool = False, workers: int = 1) -> tuple[dict, list]:
     """The table over ``seeds``: (its JSON result, the per-seed CalibrationReports when ``keep_reports``,
-    else the first seed's only). ``drives(seed) -> (train, test)`` replaces :func:`seed_drives`."""
+    else the first seed's only). ``drives(seed) -> (train, test)`` replaces :func:`seed_drives`.
+    ``workers`` > 1: the seeds (their drives and fits) on that many processes, the same numbers."""
     seeds = parse_seeds(seeds=list(seeds))
     _check_rtol(gn_rtol)
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise BadInput(f"workers {workers!r} must be an integer >= 1", field="--workers")
     t0 = time.perf_counter()
     per_seed, reports = [], []
-    for i, s in enumerate(seeds):
-        ts = time.perf_counter()
-        pair = drives(s) if drives is not None else seed_drives(s, scenario=scenario, duration=duration, cache=cache)
-        rec, rep = run_seed(s, reference=reference, timing=timing, gn_rtol=gn_rtol, drives=pair, sweep=sweep)
+    tasks = [(s, reference, timing, gn_rtol, scenario, duration, cache, tuple(sweep)) for s in seeds]
+    if workers > 1 and drives is None and len(seeds) > 1:
+        # the seeds on the sweeps' spawn pool: each fit is single-threaded and seeded, so the numbers are
+        # those of the loop below (tests/test_paper.py)
+        pool = LocalPool(min(workers, len(seeds)))
+        try:
+            futures = [pool.pool.submit(_seed_task, t) for t in tasks]
+            results = []
+            for i, fut in enumerate(futures):
+                results.append(fut.result())
+                _log_seed(results[-1][0], i + 1, len(seeds), t0, None)
+        finally:
+            pool.close()
+    else:
+        results = []
+        for i, s in enumerate(seeds):
+            ts = time.perf_counter()
+            pair = drives(s) if drives is not None else seed_drives(s, scenario=scenario, duration=duration,
+                                                                     cache=cache)
+            results.append(run_seed(s, reference=reference, timing=timing, gn_rtol=gn_rtol, drives=pair,
+                                    sweep=sweep))
+            _log_seed(results[-1][0], i + 1, len(seeds), t0, ts)
+    for rec, rep in results:
         per_seed.append(rec)
         if keep_reports or not reports:
             reports.append(rep)
-        done, elapsed = i + 1, time.perf_counter() - t0
-        m = rec["methods"]
-        log(f"paper: seed {s} ({done}/{len(seeds)}) {time.perf_counter() - ts:.1f} s: LM {m['lm']['rmse']:.4f} "
-            f"GN {m['gn']['rmse']:.4f} GD {m['gd']['rmse']:.4f} fir {m['fir']['rmse']:.4f}; "
-            f"ETA {elapsed / done * (len(seeds) - done):.0f} s")
     # an axis whose truth varies less than the noise scores nothing: such seeds stay out of the headline
     counted = [r for r in per_seed if not any(v.get("unexcited") for v in r["methods"].values())]
     rows = {m: _method_summary(m, [r["methods"][m] for r in counted]) for m in METHODS}

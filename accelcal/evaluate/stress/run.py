@@ -260,6 +260,11 @@ class _Local:
             self._env.__exit__(None, None, None)
 
 
+#: the sweeps' local pool (spawn, one BLAS/torch thread per worker), for the other campaigns that fan out
+#: (``accelcal demo``): ``LocalPool(workers).pool`` is its ``ProcessPoolExecutor``
+LocalPool = _Local
+
+
 def import_ray():
     try:
         import ray  # an optional extra, imported only for --backend ray
