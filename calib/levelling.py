@@ -32,12 +32,14 @@ from scipy import signal
 from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput
 
+from accelcal.calib.protocol import LEVEL_COLUMN
+
 LEVELS = ("none", "gyro")
 #: seconds: the pitch integrator's memory; a braking or an acceleration lasts 2-6 s, a 1 deg/s turn-on bias
 #: left after the mean is removed holds it at 1 deg x (tau / 1 s) at worst
 TAU_S = 10.0
 #: the levelled reference's column (``a_enc`` with gravity through the gyro's pitch added)
-COLUMN = "a_enc_level"
+COLUMN = LEVEL_COLUMN
 
 
 def check_level(level) -> str:

@@ -43,8 +43,10 @@ from accelcal.core.errors import BadInput
 from accelcal.core.quality import usable_rows as _usable
 from accelcal.core.vocab import AXES, REFERENCES, TIMINGS
 
-from accelcal.calib.levelling import COLUMN as LEVEL_COLUMN
 
+#: the levelled encoder's column (:mod:`accelcal.calib.levelling`; named here, where the CLI's help can
+#: read it without scipy)
+LEVEL_COLUMN = "a_enc_level"
 DEFAULT_FRACTIONS = (0.70, 0.15, 0.15)
 FRACTIONS_WITH_TEST = (0.85, 0.15, 0.0)
 #: Which truth the outputs are trained on and scored against (module docstring).

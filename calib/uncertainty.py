@@ -143,12 +143,18 @@ def network_cov(net: MLP, p: np.ndarray, Z: np.ndarray, sigma: np.ndarray,
             Gj = G[:, :, j] * w[j]
             A += Gj @ Gj.T
             if K:
-                np.add.at(S[:, :, j].T, groups[s:s + c], Gj.T)
+                S[:, :, j] += _group_sums(Gj, groups[s:s + c], K)
         s += c
     if K:
         n_d = torch.as_tensor(np.bincount(groups, minlength=K).astype(np.float64))
         A = drive_offsets.project_sums(torch.as_tensor(A), None, None, torch.as_tensor(S), None, n_d)[0].numpy()
     return _pinv_spd(A)
+
+
+def _group_sums(G: np.ndarray, lab: np.ndarray, K: int) -> np.ndarray:
+    """(P, K): the columns of ``G`` (P, c) summed per label ``lab`` (c,) in 0..K-1, as one product with the
+    rows' one-hot indicator (``np.add.at`` does the same sums one element at a time: 2.3 s of a 13 s demo)."""
+    return G @ (lab[:, None] == np.arange(K)).astype(G.dtype)
 
 
 def _pinv_spd(A: np.ndarray) -> tuple[np.ndarray, int]:
@@ -211,7 +217,7 @@ def offset_map_var(model, X: np.ndarray, lab: np.ndarray, sigma: np.ndarray, raw
         s = 0
         for G in _jacobians(net, model.params, Z):
             for j in range(net.n_out):
-                np.add.at(sums[:, :, j].T, lab[s:s + G.shape[1]], G[:, :, j].T)
+                sums[:, :, j] += _group_sums(G[:, :, j], lab[s:s + G.shape[1]], K)
             s += G.shape[1]
         mean = sums / n_d[None, :, None]
         c = mean - mean.mean(1, keepdims=True)
