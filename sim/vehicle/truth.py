@@ -29,7 +29,10 @@ Two modes (``compute_truth(ref, mode)``):
     instants) while ``mujoco.rollout`` advances ``physics_hz / control_hz`` steps in C and
     records the sensors at every physics step (Python stays out of the 1 kHz loop). A pre-roll of
     ``PREROLL_S`` seconds at the initial speed and heading lets the suspension settle
-    before t = 0. Tracking errors (lateral, speed) are recorded; a drive beyond
+    before t = 0. The specific force is that of the integrated motion, not the ``accelerometer``
+    sensor's explicit acceleration (:func:`_specific_force_of_motion`), and the encoder wheel's spin
+    is that of a radial tyre (:func:`accelcal.sim.vehicle.tyre.radial_spin`). Tracking errors (lateral,
+    speed) are recorded; a drive beyond
     ``TrackingBounds`` raises :class:`TrackingError` (a BadInput: the path asks for
     something this car cannot follow, exit 2).
 """
@@ -472,8 +475,9 @@ def _specific_force_of_motion(vel: np.ndarray, quat: np.ndarray, hz: float, g: f
     1 kHz: on a class C road the accelerometer disagreed with the second difference of the site's own
     positions by 1.0-5.5 % of the signal's RMS (x 2.6, y 1.0, z 5.5 %, 100 Hz, country-road, main
     23f60c5). The semi-implicit Euler step (p_{j+1} = p_j + h v_{j+1}) makes (v_{j+1} - v_j) / h exactly the
-    second central difference of the positions about step j, so this is the acceleration the car's
-    motion had there (Hairer, Lubich & Wanner, *Geometric Numerical Integration*, 2nd ed., 2006,
+    second central difference of the body origin's positions about step j (at the lever-armed site, to
+    second order in h: 0.002-0.012 % of the signal measured, tests/test_motion_truth.py), so this is the
+    acceleration the car's motion had there (Hairer, Lubich & Wanner, *Geometric Numerical Integration*, 2nd ed., 2006,
     sec. I.1.2: the symplectic Euler method as a Stoermer-Verlet step)."""
     a = np.diff(vel, axis=0) * hz
     a[:, 2] += g
