@@ -191,15 +191,38 @@ TRUTH_MODULES = ("accelcal.sim.vehicle.truth", "accelcal.sim.vehicle.car", "acce
                  "accelcal.sim.path.road")
 
 
+def _truth_key(ref: ReferencePath, mode: str, physics_hz: float, veh) -> dict:
+    return {"what": "truth", "format": TRUTH_FORMAT, "reference": reference_hash(ref), "mode": mode,
+            "physics_hz": float(physics_hz), "model": veh.name, "model_sha256": _file_hash(veh.path),
+            "lever_arm": list(veh.config.lever_arm), "software_version": __version__,
+            "code": code_fingerprint(*TRUTH_MODULES)}
+
+
+def drive_is_cheap(scenario: str, *, seed: int, duration: float | None, truth: str, cache,
+                   physics_hz: float = 1000.0, vehicle=None) -> bool:
+    """Whether :func:`generate_drive` of a named scenario would find its expensive parts in ``cache``: the
+    highway-env path (a manoeuvre's is built in milliseconds) and, for dynamic truth, the truth (kinematic
+    truth runs at hundreds of times real time). Nothing is simulated to find out; for a scheduler that
+    puts only the drives worth a process on a pool."""
+    try:
+        spec_known = _scenario.load_scenario(scenario) is not None
+    except BadInput:
+        spec_known = False
+    if spec_known and not _scenario.reference_is_cheap(scenario, seed=seed, duration=duration, cache=cache):
+        return False
+    if truth != "dynamic":
+        return True
+    ref = resolve_reference(scenario, seed=seed, duration=duration, cache=cache)
+    veh = vehicle if isinstance(vehicle, _vehicle.Vehicle) else _vehicle.load(vehicle)
+    return cache.has("truth", _truth_key(ref, truth, physics_hz, veh))
+
+
 def truth_for(ref: ReferencePath, mode: str, *, physics_hz: float = 1000.0, vehicle=None, cache=None):
     """compute_truth, through the cache when one is given."""
     veh = vehicle if isinstance(vehicle, _vehicle.Vehicle) else _vehicle.load(vehicle)
     if cache is None:
         return _truth.compute_truth(ref, mode, physics_hz=physics_hz, vehicle=veh)
-    key = {"what": "truth", "format": TRUTH_FORMAT, "reference": reference_hash(ref), "mode": mode,
-           "physics_hz": float(physics_hz), "model": veh.name, "model_sha256": _file_hash(veh.path),
-           "lever_arm": list(veh.config.lever_arm), "software_version": __version__,
-           "code": code_fingerprint(*TRUTH_MODULES)}
+    key = _truth_key(ref, mode, physics_hz, veh)
 
     def build():
         tr = _truth.compute_truth(ref, mode, physics_hz=physics_hz, vehicle=veh)

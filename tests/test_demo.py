@@ -3,10 +3,13 @@ import json
 from pathlib import Path
 
 import pytest
+from accelcal.sim.pipeline import drive_is_cheap
 
 from accelcal.cli import main
+from accelcal.core.cache import Cache
 from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput
+from accelcal.evaluate import demo as demo_mod
 from accelcal.evaluate.demo_config import DemoConfig
 
 DEMO_ARGS = ["--duration", "8", "--repeats", "2", "--trainers", "lm,gn,fir", "--json"]
@@ -88,3 +91,16 @@ def test_makefile_demo_runs_the_defaults():
     assert "accelcal demo --out out/demo\n" in text
     d = DemoConfig()
     assert d.repeats >= 3 and d.test not in d.train and d.duration is None
+
+
+def test_auto_workers_pool_only_drives_that_need_simulating(demo, tmp_path, monkeypatch):
+    """Issue 28: a pool's start-up (seconds of imports per worker) costs more than it saves when every
+    drive's highway-env path and dynamic truth are cached, so the default runs those in-process."""
+    cfg = DemoConfig(out=tmp_path / "x", duration=8.0, repeats=2, trainers="lm,gn,fir")
+    assert demo_mod._auto_workers(cfg) == 1                     # the fixture's run cached all of them
+    monkeypatch.setenv("ACCELCAL_CACHE", str(tmp_path / "empty"))
+    empty = Cache()
+    assert not drive_is_cheap("highway", seed=0, duration=8.0, truth="kinematic", cache=empty)   # highway-env
+    assert drive_is_cheap("slalom", seed=0, duration=8.0, truth="kinematic", cache=empty)        # a manoeuvre
+    assert not drive_is_cheap("slalom", seed=0, duration=8.0, truth="dynamic", cache=empty)
+    assert demo_mod._auto_workers(cfg) == demo_mod.AUTO_WORKERS

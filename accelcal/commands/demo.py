@@ -43,10 +43,10 @@ def add_arguments(p):
                         "none: offline only; see `accelcal calibrate --help`)")
     p.add_argument("--hidden", default=",".join(str(h) for h in d.hidden),
                    help=f"hidden layer sizes (default {','.join(str(h) for h in d.hidden)})")
-    p.add_argument("--workers", type=int, default=d.workers,
-                   help=f"processes that make the drives and fit the repeats side by side (default {d.workers}: "
-                        "this machine's cores, at most 2); 1 runs everything in this process. The numbers do "
-                        "not depend on it")
+    p.add_argument("--workers", type=int, default=None, metavar="K",
+                   help="processes that make the drives and fit the repeats side by side; 1 runs everything in "
+                        "this process (default: this machine's cores, at most 2, when a drive has to be "
+                        "simulated, else 1). The numbers do not depend on it")
 
 
 def run(args):

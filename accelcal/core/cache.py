@@ -85,6 +85,10 @@ class Cache:
         d = self.root / kind / h[:2]
         return d / f"{h}.npz", d / f"{h}.json"
 
+    def has(self, kind: str, key: dict) -> bool:
+        """Whether an entry for ``key`` is stored (its index file exists; not verified: for scheduling)."""
+        return self.paths(kind, key)[1].exists()
+
     def get(self, kind: str, key: dict) -> tuple[dict[str, np.ndarray], dict] | None:
         """The stored (arrays, meta), or None when absent, stale or corrupt (reported)."""
         npz_path, json_path = self.paths(kind, key)

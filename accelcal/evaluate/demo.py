@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from accelcal.calib.api import calibrate
@@ -42,11 +42,11 @@ from accelcal.core.cache import Cache
 from accelcal.core.drive import Drive
 from accelcal.core.progress import log
 from accelcal.evaluate.datasheet import turn_on_sigma
-from accelcal.evaluate.demo_config import DemoConfig
+from accelcal.evaluate.demo_config import AUTO_WORKERS, DemoConfig
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.evaluate.repeat import RepeatReport, aggregate
 from accelcal.evaluate.stress.run import LocalPool
-from accelcal.sim.pipeline import generate_drive
+from accelcal.sim.pipeline import drive_is_cheap, generate_drive
 
 
 @dataclass
@@ -145,6 +145,20 @@ def _run_pool(cfg: DemoConfig, turn_on, timings: dict) -> list[tuple[list, Drive
     return [([drives[r, i] for i in range(n_drives - 1)], drives[r, n_drives - 1], fits[r]) for r in range(cfg.repeats)]
 
 
+def _auto_workers(cfg: DemoConfig) -> int:
+    """:data:`AUTO_WORKERS` when some drive of the demo has to be simulated (its highway-env path or its dynamic
+    truth is not cached), else 1."""
+    if AUTO_WORKERS == 1:
+        return 1
+    cache = Cache()
+    todo = sum(not drive_is_cheap(s, seed=cfg.seeds(r)["drive_seed"], duration=cfg.duration, truth=cfg.truth,
+                                  cache=cache)
+               for r in range(cfg.repeats) for s in dict.fromkeys((*cfg.train, cfg.test)))
+    log(f"demo: {todo} drive(s) to simulate: {AUTO_WORKERS if todo else 1} process(es)"
+        + ("" if todo else " (every drive's path and truth is cached; --workers K to choose)"))
+    return AUTO_WORKERS if todo else 1
+
+
 def _announce(cfg: DemoConfig, r: int, seeds: dict) -> None:
     log(f"demo: repeat {r + 1}/{cfg.repeats}: training on {'+'.join(cfg.train)}, testing on {cfg.test} "
         f"({cfg.truth} truth, '{cfg.sensor}' unit {seeds['unit_seed']}, drive seed {seeds['drive_seed']})")
@@ -154,11 +168,13 @@ def run_demo(cfg: DemoConfig) -> DemoRun:
     """Generate every repeat's drives, train and score every trainer, write every output but the recording."""
     cfg = cfg.validate()
     cfg.out.mkdir(parents=True, exist_ok=True)
-    timings = {"drive_s": 0.0, "calibrate_s": 0.0, "workers": cfg.workers}
     t0 = time.perf_counter()
+    workers = cfg.workers if cfg.workers is not None else _auto_workers(cfg)
+    cfg = replace(cfg, workers=workers)
+    timings = {"drive_s": 0.0, "calibrate_s": 0.0, "workers": workers}
     # the datasheet's turn-on repeatability: what a user knows about the next power cycle's bias
     turn_on = turn_on_sigma(cfg.sensor, cfg.axes)
-    runs = (_run_pool if cfg.workers > 1 else _run_serial)(cfg, turn_on, timings)
+    runs = (_run_pool if workers > 1 else _run_serial)(cfg, turn_on, timings)
     reports, labels, tests = [], [], []
     for r, (train, test, report) in enumerate(runs):
         seeds = cfg.seeds(r)

@@ -21,6 +21,11 @@ from accelcal.core.errors import BadInput
 from accelcal.calib.online import check_method
 
 
+#: the demo's pool when it has drives to simulate: this machine's cores, at most 2 (the default protocol has
+#: 4 drives per repeat and 5 repeats; more workers than cores only share them)
+AUTO_WORKERS = min(2, os.cpu_count() or 1)
+
+
 @dataclass(frozen=True)
 class DemoConfig:
     out: Path = Path("out/demo")
@@ -41,8 +46,10 @@ class DemoConfig:
     #: output corrected by a causal estimate of the new power-up's offset; "none" shows offline only
     online: str = "standstill"
     #: processes that make the drives and fit the repeats side by side (the sweeps' spawn pool, one BLAS
-    #: thread each); 1: everything in this process, one after another (the reference the tests compare with)
-    workers: int = min(2, os.cpu_count() or 1)
+    #: thread each); 1: everything in this process, one after another (the reference the tests compare with);
+    #: None: :data:`AUTO_WORKERS` when a drive has to be simulated, else 1 (a pool's start-up costs more than it
+    #: saves on cached drives: 20 s against 16 s, measured)
+    workers: int | None = None
 
     def validate(self) -> "DemoConfig":
         if self.duration is not None and not (self.duration > 0):
@@ -58,7 +65,8 @@ class DemoConfig:
             raise BadInput(f"test scenario {self.test!r} is also a training scenario; the demo tests on a "
                            "scenario it has not trained on", field="--test")
         check_method(self.online)
-        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
+        if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
+                                         or self.workers < 1):
             raise BadInput(f"workers {self.workers!r} must be an integer >= 1", field="--workers")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise BadInput(f"seed {self.seed!r} must be an integer >= 0", field="--seed")

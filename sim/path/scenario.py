@@ -129,12 +129,24 @@ def reference_path(name_or_spec: str | ScenarioSpec, *, seed: int | None = None,
     if cache is None:
         arrays, meta = build()
     else:
-        key = {"what": "reference_path", "format": REFERENCE_FORMAT, "scenario": spec.name,
-               "fingerprint": _fingerprint(spec), "seed": seed, "duration": duration,
-               "highway_env": highway_env_version() if spec.env_id else None, "code": _code_fingerprint()}
-        arrays, meta = cache.get_or_build("reference", key, build)
+        arrays, meta = cache.get_or_build("reference", _reference_key(spec, seed, duration), build)
     ref = ReferencePath(arrays["t"], arrays["x"], arrays["y"], arrays["heading"], arrays["speed"], meta)
     return ref.validate(f"scenario {spec.name!r}")
+
+
+def _reference_key(spec: ScenarioSpec, seed: int, duration: float) -> dict:
+    return {"what": "reference_path", "format": REFERENCE_FORMAT, "scenario": spec.name,
+            "fingerprint": _fingerprint(spec), "seed": seed, "duration": duration,
+            "highway_env": highway_env_version() if spec.env_id else None, "code": _code_fingerprint()}
+
+
+def reference_is_cheap(name: str, *, seed: int, duration: float | None, cache: Cache) -> bool:
+    """Whether :func:`reference_path` of a scenario file returns without simulating traffic: its path does
+    not come from highway-env, or ``cache`` holds it (for a scheduler: the drives worth a worker)."""
+    spec = load_scenario(name)
+    if spec.env_id is None:
+        return True
+    return cache.has("reference", _reference_key(spec, int(seed), float(spec.duration if duration is None else duration)))
 
 
 def _code_fingerprint() -> str:
