@@ -48,7 +48,7 @@ class DemoConfig:
     #: processes that make the drives and fit the repeats side by side (the sweeps' spawn pool, one BLAS
     #: thread each); 1: everything in this process, one after another (the reference the tests compare with);
     #: None: :data:`AUTO_WORKERS` when a drive has to be simulated, else 1 (a pool's start-up costs more than it
-    #: saves on cached drives: 20 s against 16 s, measured)
+    #: saves on cached drives: 14 s against 13 s, `make demo` on a fresh clone)
     workers: int | None = None
 
     def validate(self) -> "DemoConfig":
