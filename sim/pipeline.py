@@ -205,11 +205,10 @@ def drive_is_cheap(scenario: str, *, seed: int, duration: float | None, truth: s
     truth runs at hundreds of times real time). Nothing is simulated to find out; for a scheduler that
     puts only the drives worth a process on a pool."""
     try:
-        spec_known = _scenario.load_scenario(scenario) is not None
+        if not _scenario.reference_is_cheap(scenario, seed=seed, duration=duration, cache=cache):
+            return False
     except BadInput:
-        spec_known = False
-    if spec_known and not _scenario.reference_is_cheap(scenario, seed=seed, duration=duration, cache=cache):
-        return False
+        pass     # not a scenario file: a canonical manoeuvre, built in milliseconds (resolve_reference)
     if truth != "dynamic":
         return True
     ref = resolve_reference(scenario, seed=seed, duration=duration, cache=cache)

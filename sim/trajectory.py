@@ -40,6 +40,7 @@ from accelcal.sim import pipeline as _pipeline
 from accelcal.sim.sensor import spec_file
 from accelcal.sim.path import spline as _spline
 from accelcal.sim.vehicle import car as _vehicle
+from accelcal.sim.vehicle.attitude import euler_zyx
 from accelcal.sim.path.reference import ReferencePath
 
 #: Columns a trajectory file may hold (after ``mapping``): name -> (unit, meaning).
@@ -91,14 +92,6 @@ def parse_mapping(spec: str | None) -> dict[str, str]:
     return out
 
 
-def _euler_zyx(w, x, y, z):
-    """(roll, pitch, yaw) of a world-from-body quaternion (Diebel 2006, eq. 290)."""
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
 def read_trajectory(path: str | os.PathLike, mapping: str | dict | None = None) -> Trajectory:
     """Read and check a trajectory file (module docstring); :class:`BadInput` names file, column and value."""
     where = str(path)
@@ -143,7 +136,7 @@ def read_trajectory(path: str | os.PathLike, mapping: str | dict | None = None) 
             i = int(np.argmax(bad))
             raise BadInput(f"quaternion (qw, qx, qy, qz) at row {i} has norm {norm[i]:.6g}, expected 1",
                            source=where, field=field("qw"))
-        roll, pitch, yaw = _euler_zyx(*(q / norm))
+        roll, pitch, yaw = euler_zyx((q / norm).T)
         tilt = {"roll": float(np.abs(roll).max()), "pitch": float(np.abs(pitch).max())}
     elif orientation == "rpy":
         yaw = cols["yaw"]

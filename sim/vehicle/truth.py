@@ -52,6 +52,7 @@ from accelcal.sim.vehicle import control as _control
 from accelcal.sim.path import road as _road
 from accelcal.sim.path import spline as _spline
 from accelcal.sim.vehicle import tyre as _tyre
+from accelcal.sim.vehicle.attitude import euler_zyx
 from accelcal.sim.vehicle import car as _vehicle
 from accelcal.sim.path.reference import ReferencePath
 
@@ -425,7 +426,7 @@ def _dynamic(spl, t, veh, hz, control_hz, bounds, road=None, ref_path=None, log=
                 "speed_rms": float(np.sqrt(np.mean(spd ** 2))), "speed_max": float(np.abs(spd).max()),
                 "control_hz": float(control_hz), "preroll_s": n_pre / hz,
                 "bounds": {k_: float(v_) for k_, v_ in bounds.__dict__.items()}}
-    roll, pitch, yaw = _euler_zyx(cquat)
+    roll, pitch, _ = euler_zyx(cquat)
     # the encoder wheel's longitudinal slip: its rim speed omega r against its hub's forward speed, r the radius
     # the simulated sphere rolls on at this deflection (tyre.radial_spin), so the load swing is not counted as slip
     hub_speed = rec[:, sl["rl_hub_vel"]][:, 0]
@@ -494,12 +495,3 @@ def _rotation(q: np.ndarray) -> np.ndarray:
 
 def _copy_model(m):
     return copy.copy(m)
-
-
-def _euler_zyx(q: np.ndarray):
-    """(roll, pitch, yaw) of world-from-body quaternions, z-y-x convention (Diebel 2006, eq. 290)."""
-    w, x, y, z = q.T
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
