@@ -17,8 +17,11 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(BIN)/accelcal demo --out out/demo
 
+# One pytest worker per core (pytest-xdist), each test file on one worker (its module fixtures built once).
+TEST_WORKERS ?= auto
+
 test: $(STAMP)
-	$(BIN)/python -m pytest; rc=$$?; test $$rc -eq 0 -o $$rc -eq 5
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile; rc=$$?; test $$rc -eq 0 -o $$rc -eq 5
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow

@@ -46,7 +46,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import torch
 
-from accelcal.core.drive import Drive, import_table
+from accelcal.core.drive import Drive, import_table, load_drive, load_drives  # noqa: F401 (the API's loaders)
 from accelcal.core.errors import BadInput
 from accelcal.core.progress import progress
 
@@ -696,14 +696,3 @@ def apply(model: CalibrationModel, drive, online: str = "none", gravity: float =
     return out
 
 
-def load_drive(path, mapping: str | None = None):
-    """A drive file, or a user's recording (CSV / Parquet without accelcal metadata) imported
-    through ``accelcal.core.drive.import_table`` with ``mapping`` (``"a_raw_x=ax,a_enc=ref,..."``)."""
-    p = Path(path)
-    if mapping or p.suffix.lower() in (".csv", ".txt"):
-        return import_table(p, mapping)
-    return Drive.load(p)
-
-
-def load_drives(paths, mapping: str | None = None) -> list:
-    return [load_drive(p, mapping) for p in paths]

@@ -1,5 +1,6 @@
 """A killed sweep leaves no workers behind (issue 23): ``kill -9`` and ``kill -TERM`` of `accelcal stress`,
-its pool workers found by PID, gone within 5 s."""
+every process under it found by PID (the pool's workers, the fork server they are forked from, the resource
+tracker), gone within 5 s."""
 from __future__ import annotations
 
 import os
@@ -28,6 +29,15 @@ def _children(pid: int) -> set[int]:
     return out
 
 
+def _descendants(pid: int) -> set[int]:
+    out, todo = set(), [pid]
+    while todo:
+        kids = _children(todo.pop()) - out
+        out |= kids
+        todo.extend(kids)
+    return out
+
+
 def _alive(pid: int) -> bool:
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()
@@ -50,12 +60,12 @@ def test_workers_die_with_a_killed_sweep(tmp_path, sig):
         workers: set[int] = set()
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
-            # the pool's workers, plus the resource tracker multiprocessing starts beside them
-            workers = _children(proc.pid)
-            if len(workers) >= 3:
+            # the pool's 2 workers, plus the fork server they come from and the resource tracker
+            workers = _descendants(proc.pid)
+            if len(workers) >= 4:
                 break
             time.sleep(0.2)
-        assert proc.poll() is None and len(workers) >= 3, (proc.poll(), workers)
+        assert proc.poll() is None and len(workers) >= 4, (proc.poll(), workers)
         time.sleep(1.0)
         os.kill(proc.pid, sig)
         proc.wait(timeout=10)
@@ -67,7 +77,7 @@ def test_workers_die_with_a_killed_sweep(tmp_path, sig):
     finally:
         if proc.poll() is None:
             proc.kill()
-        for w in _children(proc.pid):
+        for w in _descendants(proc.pid):
             try:
                 os.kill(w, signal.SIGKILL)
             except OSError:

@@ -9,7 +9,7 @@ from accelcal.calib.online import METHODS as ONLINE_METHODS
 from accelcal.calib.online import check_method
 from accelcal.calib.signals import STANDARD_GRAVITY
 from accelcal.calib.protocol import parse_axes
-from accelcal.calib.registry import TRAINERS, titles
+from accelcal.calib.registry import TRAINERS, parse_trainers, titles
 from accelcal.core.errors import BadInput
 from accelcal.core.vocab import REFERENCES, TIMINGS
 
@@ -192,7 +192,7 @@ def knob_options(args, trainers) -> dict:
             raise BadInput(f"{flag} {v!r} must be {need}", field=flag)
         given[_knob(flag)] = v
     options = {"lm": {"damping": args.damping, "update": args.update}}
-    for t in trainers:
+    for t in trainers if given else ():     # a trainer's options load its module (torch): only when needed
         names = {f.name for f in fields(t.options)} if t.options is not None else set()
         for k, v in given.items():
             if k in names:
@@ -205,18 +205,16 @@ def _knob(flag: str) -> str:
 
 
 def run(args):
-    # the calibrator imports torch (1.08 s), the oracle scipy.signal (0.73 s): not for `accelcal --help`
-    from accelcal.calib.api import calibrate, load_drives
-    from accelcal.calib.plots import plot_regression
-    from accelcal.evaluate.datasheet import drive_turn_on_sigma
-    from accelcal.evaluate.oracle import oracle_floor
-    from accelcal.evaluate.repeat import aggregate, seeds_for
+    # the drives and the flags are checked before the calibrator's imports (torch 2.1 s, scipy.signal 1.2 s),
+    # which neither `accelcal --help` nor a bad flag should wait for
+    from accelcal.core.drive import load_drives
+    from accelcal.core.outputs import Output, check_outputs
+    from accelcal.evaluate.seeds import seeds_for
 
     hidden = parse_hidden(args.hidden)
     seeds = seeds_for(args.repeat, args.seeds, args.seed)
     options = knob_options(args, TRAINERS.values())
-    from accelcal.core.outputs import Output, check_outputs
-
+    parse_trainers(args.trainer)
     check_outputs([Output("--save", args.save, (".npz",)), Output("--plot", args.plot, (".png",)),
                    Output("--rerun", args.rerun, (".rrd",)), Output("--plot-regression", args.plot_regression, (".png",))],
                   inputs=[*args.drives, *(args.test or [])])
@@ -224,6 +222,12 @@ def run(args):
     turn_on = parse_turn_on_sigma(args.turn_on_sigma, parse_axes(args.axes))
     train = load_drives(args.drives, args.map)
     test = load_drives(args.test, args.map) if args.test else None
+
+    from accelcal.calib.api import calibrate
+    from accelcal.calib.plots import plot_regression
+    from accelcal.evaluate.datasheet import drive_turn_on_sigma
+    from accelcal.evaluate.oracle import oracle_floor
+    from accelcal.evaluate.repeat import aggregate
     gravity = parse_gravity(args.gravity, [*train, *(test or [])])
     if turn_on == "auto":
         # the datasheet figure the drives name; a recording names none and keeps the estimate

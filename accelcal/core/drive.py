@@ -308,3 +308,16 @@ def import_table(path: str | os.PathLike, mapping: str | Mapping[str, str] | Non
         raise BadInput(f"required column {missing[0]!r} not found; map it with --map {missing[0]}=YOUR_COLUMN",
                        source=where)
     return drive.validate(where)
+
+
+def load_drive(path, mapping: str | Mapping[str, str] | None = None) -> Drive:
+    """A drive file, or a user's recording (CSV / Parquet without accelcal metadata) imported
+    through :func:`import_table` with ``mapping`` (``"a_raw_x=ax,a_enc=ref,..."``)."""
+    p = Path(path)
+    if mapping or p.suffix.lower() in (".csv", ".txt"):
+        return import_table(p, mapping)
+    return Drive.load(p)
+
+
+def load_drives(paths, mapping: str | Mapping[str, str] | None = None) -> list[Drive]:
+    return [load_drive(p, mapping) for p in paths]

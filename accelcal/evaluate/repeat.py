@@ -28,6 +28,7 @@ from typing import Sequence
 from accelcal.calib.api import calibrate
 from accelcal.calib.report import CalibrationReport, floor_ratio, protocol_ratio
 from accelcal.core.errors import BadInput
+from accelcal.evaluate.seeds import check_seeds, seeds_for  # noqa: F401 (seeds_for: the API's, here too)
 from accelcal.evaluate.stats import fmt, summarize, win_rate
 
 #: Numeric row keys averaged over repeats (those a row lacks are skipped; rmse gets the full spread).
@@ -186,33 +187,3 @@ def repeat_calibrate(train: Sequence, *, test: Sequence | None = None, seeds: Se
         raise TypeError("give the seeds as seeds=[...], not seed=")
     reports = [calibrate(train, test=test, seed=s, **calibrate_kwargs) for s in seeds]
     return aggregate(reports, [{"seed": s} for s in seeds])
-
-
-def check_seeds(seeds: Sequence[int]) -> list[int]:
-    """Distinct non-negative integer seeds, at least one (BadInput naming ``--seeds`` otherwise)."""
-    try:
-        out = [int(s) for s in seeds]
-    except (TypeError, ValueError):
-        raise BadInput(f"seeds {seeds!r} are not integers", field="--seeds") from None
-    if not out:
-        raise BadInput("no seed given", field="--seeds")
-    if any(s < 0 for s in out) or len(set(out)) != len(out):
-        raise BadInput(f"seeds {out} must be distinct and >= 0", field="--seeds")
-    return out
-
-
-def seeds_for(repeat: int | None, seeds: str | None, base: int = 0) -> list[int]:
-    """The seeds of ``--repeat N`` (``base .. base + N - 1``) or ``--seeds 0,3,7``; one of them or neither
-    (``[base]``). BadInput naming the flag for ``--repeat`` < 1, both given, or a bad list."""
-    if repeat is not None and seeds is not None:
-        raise BadInput("give --repeat or --seeds, not both", field="--seeds")
-    if seeds is not None:
-        try:
-            return check_seeds([int(s) for s in str(seeds).split(",") if s.strip()])
-        except ValueError:
-            raise BadInput(f"seeds {seeds!r} are not a comma list of integers", field="--seeds") from None
-    if repeat is None:
-        return [int(base)]
-    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
-        raise BadInput(f"repeat {repeat!r} must be an integer >= 1", field="--repeat")
-    return list(range(int(base), int(base) + repeat))

@@ -2,9 +2,10 @@
 
 Backends (same cells, same records, same numbers):
 
-* ``local`` -- a ``concurrent.futures.ProcessPoolExecutor`` with the ``spawn``
-  start method and ``workers`` processes (``workers=1`` is the serial reference:
-  one worker process, the same environment as the parallel case);
+* ``local`` -- a ``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes
+  (``workers=1`` is the serial reference: one worker process, the same environment as
+  the parallel case), forked from a fork server that imported torch, MuJoCo and
+  highway-env once (:func:`pool_context`; ``spawn`` where there is no fork server);
 * ``ray`` -- every cell a Ray task (``num_cpus=1``), on a local Ray started here
   with ``num_cpus=workers`` or on the cluster at ``ray_address``; ``ray`` is the
   optional extra ``pip install 'accelcal[ray]'`` and imported only when chosen.
@@ -95,35 +96,73 @@ def load_evaluator(name: str, source: str = "spec"):
 #: how often a worker checks that the sweep that started it is still there (s)
 PARENT_POLL_S = 0.5
 
+#: what every pool worker imports before its first task (the calibration, the simulator, the sweeps'
+#: evaluator): 4-5 s per process on these cores (torch 2.1 s, scipy.signal 1.2 s, highway-env 1.7 s).
+#: The fork server imports them once; each worker is then a fork of it, ready in milliseconds.
+WORKER_PRELOAD = ("accelcal.calib.api", "accelcal.sim.pipeline", "accelcal.evaluate.stress.calib_eval")
+
+
+def pool_context():
+    """The pools' start method: ``forkserver`` with :data:`WORKER_PRELOAD` imported in the server.
+
+    Not ``fork``: the caller may hold threads (torch, a progress bar) and a fork copies their locks
+    mid-use. The fork server is a fresh single-threaded process started from this one's ``__main__``,
+    as ``spawn`` would start each worker, and lives as long as this process (it exits when this
+    process's end of its pipe closes), so a second pool in the same run forks from the same warm server.
+    A worker's environment is this process's at the pool's start, passed by :func:`_worker_init`, not
+    the server's. ``spawn`` where the platform has no fork server (Windows)."""
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["__main__", *WORKER_PRELOAD])
+    return ctx
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:     # someone else's process now holds the number
+        return False
+    return True
+
 
 def die_with_parent(parent: int) -> None:
-    """End this process when ``parent`` ends, however it ends (``kill -9`` included, where no handler
-    of the parent runs): on Linux the kernel sends SIGKILL at the parent's death
-    (prctl(2) PR_SET_PDEATHSIG); everywhere a daemon thread also sees the process reparented
-    (``os.getppid()`` changes) within :data:`PARENT_POLL_S` and exits. Without this a killed sweep
-    left its workers (about 400 MB each) and the resource tracker alive for good."""
+    """End this process when ``parent`` (the sweep) ends, however it ends (``kill -9`` included, where
+    no handler of the parent runs). A worker's own parent is the fork server (:func:`pool_context`), or
+    ``parent`` itself under ``spawn``; the fork server exits when ``parent`` does. On Linux the kernel
+    sends SIGKILL at the direct parent's death (prctl(2) PR_SET_PDEATHSIG); everywhere a daemon thread
+    also sees the process reparented (``os.getppid()`` changes) or ``parent`` gone within
+    :data:`PARENT_POLL_S` and exits. Without this a killed sweep left its workers (about 400 MB each)
+    and the resource tracker alive for good."""
     if sys.platform.startswith("linux"):
         try:
             ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)   # PR_SET_PDEATHSIG = 1
         except (OSError, AttributeError):
             pass
-    if os.getppid() != parent:      # it died before the signal was armed
+    lifeline = os.getppid()
+    if not _alive(parent) or not _alive(lifeline) or lifeline == 1:   # gone before the signal was armed
         os._exit(1)
 
     def watch():
-        while os.getppid() == parent:
+        while os.getppid() == lifeline and _alive(parent):
             time.sleep(PARENT_POLL_S)
         os._exit(1)
 
     threading.Thread(target=watch, name="accelcal-parent-watch", daemon=True).start()
 
 
-def _worker_init(evaluator: str | None = None, parent: int | None = None) -> None:
-    """Pool worker start-up: tied to the sweep's life (:func:`die_with_parent`), one BLAS/OpenMP
-    thread (inherited env), one torch thread, and the evaluator's imports (``warm_up()``), so a
-    worker's one-off start-up cost lands on no cell."""
+def _worker_init(evaluator: str | None = None, parent: int | None = None, environ: dict | None = None) -> None:
+    """Pool worker start-up: tied to the sweep's life (:func:`die_with_parent`), the sweep's environment
+    (``environ``: the cache folder a test or user set after the fork server started), one BLAS/OpenMP
+    thread, one torch thread, and the evaluator's imports (``warm_up()``), so a worker's one-off
+    start-up cost lands on no cell."""
     if parent is not None:
         die_with_parent(parent)
+    if environ is not None:
+        os.environ.clear()
+        os.environ.update(environ)
     os.environ.update(THREAD_ENV)
     if evaluator is not None:
         warm = getattr(load_evaluator(evaluator), "warm_up", None)
@@ -196,7 +235,8 @@ def build(task: dict) -> dict:
 # -- backends ---------------------------------------------------------------------------
 @contextlib.contextmanager
 def _worker_environment():
-    """Child processes inherit ``os.environ`` when spawned: one BLAS/OpenMP thread each."""
+    """The environment a pool starts with (the fork server's, when this starts it; every worker's,
+    through :func:`_worker_init`): one BLAS/OpenMP thread each."""
     saved = {k: os.environ.get(k) for k in THREAD_ENV}
     os.environ.update(THREAD_ENV)
     try:
@@ -222,16 +262,16 @@ class _Local:
     def __init__(self, workers: int, evaluator: str | None = None):
         self._env = _worker_environment()
         self._env.__enter__()
-        self.pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                           initializer=_worker_init, initargs=(evaluator, os.getpid()))
+        self.pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=pool_context(), initializer=_worker_init,
+                                           initargs=(evaluator, os.getpid(), dict(os.environ)))
         self._wait_for_workers(workers)
 
     def _wait_for_workers(self, workers: int, tries: int = 50) -> None:
         """Return once every worker has started and run its initializer.
 
-        With ``spawn`` the pool starts children on demand and each needs seconds to import
-        torch/MuJoCo/highway-env; without this the first cells of a short sweep run on fewer
-        workers than asked while the last one is still importing.
+        The pool starts children on demand, and the first pool of a run waits seconds for its fork
+        server to import torch/MuJoCo/highway-env (each ``spawn`` worker imports them itself); without
+        this the first cells of a short sweep run on fewer workers than asked.
         """
         seen: set[int] = set()
         for _ in range(tries):
@@ -260,7 +300,7 @@ class _Local:
             self._env.__exit__(None, None, None)
 
 
-#: the sweeps' local pool (spawn, one BLAS/torch thread per worker), for the other campaigns that fan out
+#: the sweeps' local pool (forked from a warm fork server, one BLAS/torch thread per worker), for the other campaigns that fan out
 #: (``accelcal demo``): ``LocalPool(workers).pool`` is its ``ProcessPoolExecutor``
 LocalPool = _Local
 
