@@ -69,17 +69,11 @@ def _parse_lever(text):
 def run(args):
     from pathlib import Path
 
-    from accelcal.sim import pipeline, trajectory
-
-    from accelcal.sim.path import scenario
-
-    from accelcal.sim.path import scenario_spec
-
-    from accelcal.sim.vehicle import car as vehicle
     from accelcal.core.errors import BadInput
-    from accelcal.core.progress import log
-
     from accelcal.core.outputs import Output, check_outputs
+    from accelcal.core.progress import log
+    from accelcal.sim.sensor.spec_file import load_spec
+    from accelcal.sim.vehicle import car as vehicle
 
     out = Path(args.out)
     check_outputs([Output("--out", out, (".parquet",))], inputs=[args.trajectory])
@@ -89,9 +83,17 @@ def run(args):
         raise BadInput("--map applies to --trajectory", field="--map")
     if args.trajectory is not None and args.duration is not None:
         raise BadInput("--duration applies to a scenario; a trajectory lasts as long as its file", field="--duration")
+    overrides = parse_overrides(args.set)
+    load_spec(args.sensor, overrides)       # the unit and the scenario named right before the simulator's imports
+    from accelcal.sim.path import scenario, scenario_spec
+
+    if args.trajectory is None:
+        scenario.load_scenario(args.scenario)
+    from accelcal.sim import pipeline, trajectory
+
     log(f"drive: {args.scenario or args.trajectory} truth={args.truth} sensor={args.sensor} seed={args.seed}")
     common = dict(sensor=args.sensor, truth=args.truth, seed=args.seed, unit_seed=args.unit_seed,
-                  power_up=args.power_up, sensor_overrides=parse_overrides(args.set), ppr=args.ppr, vehicle=cfg,
+                  power_up=args.power_up, sensor_overrides=overrides, ppr=args.ppr, vehicle=cfg,
                   physics_hz=args.physics_hz,
                   **({} if args.radius_spread is None else {"radius_spread": args.radius_spread}))
     if args.driver is not None and args.trajectory is not None:

@@ -74,8 +74,7 @@ def preset_values(cells: list) -> dict[str, dict[str, float]]:
 
 
 def run(args) -> dict:
-    # rerun (0.37 s) and pyarrow: imported here, not for `accelcal --help`
-    from accelcal import viewer
+    # pyarrow (0.2 s) here, not for `accelcal --help`; rerun (1.0 s) after the flags and files are checked
     from accelcal.core.drive import POSE_COLUMNS, Drive
     from accelcal.core.progress import log
 
@@ -93,6 +92,9 @@ def run(args) -> dict:
     check_outputs([Output("--png", args.png, (".png",)),
                    Output("--save", args.save or default, (".rrd",), default=not args.save)],
                   inputs=[target, *(_parse_models(args.model).values() if args.model else [])], force=args.force)
+    drive = None if target.is_dir() else Drive.load(target)
+    from accelcal import viewer
+
     if target.is_dir():
         if args.model:
             raise BadInput("--model applies to a drive, not to a sweep folder", field="--model")
@@ -113,7 +115,6 @@ def run(args) -> dict:
                                              presets=preset_values(cells), split=split)
         result = {"kind": "sweep", "input": str(target), **_summarize(result)}
     else:
-        drive = Drive.load(target)
         models = {name: viewer.load_model(path) for name, path in _parse_models(args.model).items()}
         out = Path(args.save) if args.save else target.with_suffix(".rrd")
         show_3d = not args.no_3d and all(c in drive.columns for c in POSE_COLUMNS)
