@@ -41,9 +41,14 @@ with ``--json``:
   skip part, 13 597 training rows of 3 power-ups with per-drive offsets, 2 400 validation rows, LM's
   defaults: trainlm, max_fail 6), synthetic data of those sizes, weight seeds 0-29;
   ``batched_over_floor``: the batch's wall ms per epoch (wall / mean epochs of its members) over one
-  ``torch.bmm(J^T, J)`` of [30, m, P] (J formed beforehand). Interleaved ``--batched-rounds``, the
-  fastest counts; ``batched`` holds the details (``--device cuda`` runs it on the GPU where there
-  is one, else ``"cuda": "not available"``; ``--batched-only`` runs nothing else).
+  batched J^T J product of the 30 members as the batched LM forms it: the two-layer sums stacked in
+  ``bmm`` (``lm_batched._Engines.normal_equations`` at fresh activations; an epoch needs at least
+  one, plus its trial forward passes and solves, so this ratio is >= 1 for any correct timing).
+  ``batched.dense_jtj_bmm_ms`` is a dense ``torch.bmm(J^T, J)`` of [30, m, P] (J formed beforehand)
+  for comparison: the structured sums need fewer operations than the dense product, and the
+  epoch came in at 0.32 of it, which is why the dense product is no floor. Interleaved
+  ``--batched-rounds``, the fastest counts; ``batched`` holds the details (``--device cuda`` runs it
+  on the GPU where there is one, else ``"cuda": "not available"``; ``--batched-only`` runs nothing else).
 
 Ratios (``*_ratio``) are the numbers to compare: timings on a shared machine are noisy.
 Torch threads are set explicitly (``--threads``, default 1).
@@ -68,7 +73,7 @@ from accelcal.calib.features import MinMax, resolve
 from accelcal.calib.first_order import AdamOptions, train_adam
 from accelcal.calib import drive_offsets
 from accelcal.calib.lm import LMOptions, train_lm
-from accelcal.calib.lm_batched import train_lm_batched
+from accelcal.calib.lm_batched import STACK_BYTES, _Engines, train_lm_batched
 from accelcal.calib.lsq import Problem
 from accelcal.calib.network import MLP, init_output_lsq, init_weights
 from accelcal.calib.synthetic import synthetic_drive
@@ -315,17 +320,28 @@ def batched(args) -> dict:
     _, JT = net.forward_jacobian_t(p0s[0], prob.X)
     J = JT.T.contiguous().expand(B, -1, -1).contiguous()
     del JT
+    engines = _Engines(net, [prob] * B, STACK_BYTES)
+    ids, Pm = list(range(B)), torch.stack(p0s)
 
-    def floor():
+    def dense():
         sync()
         t0 = time.perf_counter()
         torch.bmm(J.transpose(1, 2), J)
         sync()
         return time.perf_counter() - t0
 
-    seq_s, bat_s, floor_s = [], [], []
+    def floor():
+        engines.sse(ids, Pm)            # the activations an epoch's accepted trial leaves behind
+        sync()
+        t0 = time.perf_counter()
+        engines.normal_equations(ids, Pm)
+        sync()
+        return time.perf_counter() - t0
+
+    seq_s, bat_s, floor_s, dense_s = [], [], [], []
     for _ in range(args.batched_rounds):
         floor_s.append(min(floor() for _ in range(3)))
+        dense_s.append(min(dense() for _ in range(3)))
         t, seq = sequential()
         seq_s.append(t)
         t, bat = together()
@@ -340,7 +356,9 @@ def batched(args) -> dict:
         "batched": {
             "device": dev, "threads": torch.get_num_threads(), "B": B, "network": list(net.sizes),
             "n_params": net.n_params, "residuals": prob.m, "val_rows": n_val, "power_ups": 3,
-            "sequential_s": seq_s, "batched_s": bat_s, "jtj_bmm_floor_ms": [f * 1e3 for f in floor_s],
+            "sequential_s": seq_s, "batched_s": bat_s, "jtj_floor_ms": [f * 1e3 for f in floor_s],
+            "dense_jtj_bmm_ms": [f * 1e3 for f in dense_s],
+            "batched_over_dense_jtj_bmm": per_epoch_ms / (min(dense_s) * 1e3),
             "batched_ms_per_epoch": per_epoch_ms, "sequential_ms_per_epoch": min(seq_s) / sum(epochs) * 1e3,
             "epochs": epochs, "stops": sorted({r.stop_reason for r in bat}),
             "same_stops_and_epochs": all((a.stop_reason, a.iterations) == (b.stop_reason, b.iterations)
