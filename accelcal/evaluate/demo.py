@@ -80,7 +80,7 @@ def _calibrate(cfg: DemoConfig, train: list, test: Drive, seeds: dict, turn_on) 
 
 
 def _drive_task(task) -> Drive:
-    """A worker's drive (module-level: the spawn pool pickles it by name); the cache is the default folder."""
+    """A worker's drive (module-level: the pool pickles it by name); the cache is the default folder (the sweep's environment, passed to each worker)."""
     cfg, scenario, seeds = task
     return _drive(cfg, scenario, seeds, Cache())
 

@@ -242,7 +242,7 @@ def _it(row: dict) -> str:
 
 
 def _seed_task(task) -> tuple[dict, object]:
-    """One seed in a pool worker (module-level: the spawn pool pickles it by name)."""
+    """One seed in a pool worker (module-level: the pool pickles it by name)."""
     s, reference, timing, gn_rtol, scenario, duration, cache, sweep = task
     pair = seed_drives(s, scenario=scenario, duration=duration, cache=cache)
     return run_seed(s, reference=reference, timing=timing, gn_rtol=gn_rtol, drives=pair, sweep=sweep)
@@ -271,7 +271,7 @@ def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "inst
     per_seed, reports = [], []
     tasks = [(s, reference, timing, gn_rtol, scenario, duration, cache, tuple(sweep)) for s in seeds]
     if workers > 1 and drives is None and len(seeds) > 1:
-        # the seeds on the sweeps' spawn pool: each fit is single-threaded and seeded, so the numbers are
+        # the seeds on the sweeps' pool: each fit is single-threaded and seeded, so the numbers are
         # those of the loop below (tests/test_paper.py)
         pool = LocalPool(min(workers, len(seeds)))
         try:
