@@ -330,17 +330,25 @@ def batched(args) -> dict:
         sync()
         return time.perf_counter() - t0
 
+    def trial():
+        sync()
+        t0 = time.perf_counter()
+        engines.sse(ids, Pm)            # one trial forward pass of every member (and the activations it leaves)
+        sync()
+        return time.perf_counter() - t0
+
     def floor():
-        engines.sse(ids, Pm)            # the activations an epoch's accepted trial leaves behind
+        trial()
         sync()
         t0 = time.perf_counter()
         engines.normal_equations(ids, Pm)
         sync()
         return time.perf_counter() - t0
 
-    seq_s, bat_s, floor_s, dense_s = [], [], [], []
+    seq_s, bat_s, floor_s, dense_s, trial_s = [], [], [], [], []
     for _ in range(args.batched_rounds):
         floor_s.append(min(floor() for _ in range(3)))
+        trial_s.append(min(trial() for _ in range(3)))
         dense_s.append(min(dense() for _ in range(3)))
         t, seq = sequential()
         seq_s.append(t)
@@ -357,7 +365,9 @@ def batched(args) -> dict:
             "device": dev, "threads": torch.get_num_threads(), "B": B, "network": list(net.sizes),
             "n_params": net.n_params, "residuals": prob.m, "val_rows": n_val, "power_ups": 3,
             "sequential_s": seq_s, "batched_s": bat_s, "jtj_floor_ms": [f * 1e3 for f in floor_s],
-            "dense_jtj_bmm_ms": [f * 1e3 for f in dense_s],
+            "dense_jtj_bmm_ms": [f * 1e3 for f in dense_s], "trial_forward_ms": [f * 1e3 for f in trial_s],
+            "trials_per_epoch": float(np.mean([sum(r.get("tries") or 0 for r in m.record) / max(m.iterations, 1)
+                                               for m in bat])),
             "batched_over_dense_jtj_bmm": per_epoch_ms / (min(dense_s) * 1e3),
             "batched_ms_per_epoch": per_epoch_ms, "sequential_ms_per_epoch": min(seq_s) / sum(epochs) * 1e3,
             "epochs": epochs, "stops": sorted({r.stop_reason for r in bat}),
