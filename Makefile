@@ -6,7 +6,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 BENCH_STAMP := $(VENV)/.bench-installed
 
-.PHONY: demo test test-slow bench clean-venv
+.PHONY: demo test test-slow bench clean-venv architecture
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -25,6 +25,11 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow
+
+# The rooms of the code and the import arrows between them, measured from the source (README "Architecture";
+# tests/test_layers.py checks the README's copy).
+architecture: $(STAMP)
+	$(BIN)/python -m accelcal.core.layers
 
 # The benchmarks' peers: the `bench` extra (pip), and Debian's Chromium for view_screenshot.py,
 # installed here when missing and this runs as root with apt-get; otherwise that benchmark's JSON

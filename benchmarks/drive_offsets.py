@@ -31,7 +31,7 @@ import torch
 from scipy import stats
 
 from accelcal.calib.api import calibrate
-from accelcal.evaluate.oracle import oracle_floor
+from accelcal.evaluate.oracle import add_true_turn_on, oracle_floor
 from accelcal.sim.pipeline import generate_drive
 
 #: the +-2 g, 2 % FS part (module docstring); LSB of a 16-bit +-2 g output (e.g. LSM6DSO at FS = 2 g:
@@ -55,7 +55,8 @@ def one_seed(s: int, hidden=(3,)) -> dict:
                       "floor_blind": rows["lm", a]["floor_blind"], "unexcited": rows["lm", a]["unexcited"]}
                      for a in AXES]
         if on:
-            fit = rep.models["lm"].info["drive_offsets"]
+            # the drawn turn-on beside the fitted offsets: the oracle's, not the calibrator's
+            fit = add_true_turn_on(rep, train).models["lm"].info["drive_offsets"]
             est, std, true = (np.asarray(fit[k]) for k in ("turn_on_est", "offset_std", "turn_on_true"))
             z = [(est[d] - est[0] - (true[d] - true[0])) / np.hypot(std[d], std[0]) for d in range(1, len(est))]
             out["offset_z"] = np.abs(np.concatenate(z)).tolist()

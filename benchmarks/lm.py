@@ -42,7 +42,7 @@ with ``--json``:
   defaults: trainlm, max_fail 6), synthetic data of those sizes, weight seeds 0-29;
   ``batched_over_floor``: the batch's wall ms per epoch (wall / mean epochs of its members) over one
   batched J^T J product of the 30 members as the batched LM forms it: the two-layer sums stacked in
-  ``bmm`` (``lm_batched._Engines.normal_equations`` at fresh activations; an epoch needs at least
+  ``bmm`` (``lm_batched_engines.Engines.normal_equations`` at fresh activations; an epoch needs at least
   one, plus its trial forward passes and solves, so this ratio is >= 1 for any correct timing).
   ``batched.dense_jtj_bmm_ms`` is a dense ``torch.bmm(J^T, J)`` of [30, m, P] (J formed beforehand)
   for comparison: the structured sums need fewer operations than the dense product, and the
@@ -73,7 +73,8 @@ from accelcal.calib.features import MinMax, resolve
 from accelcal.calib.first_order import AdamOptions, train_adam
 from accelcal.calib import drive_offsets
 from accelcal.calib.lm import LMOptions, train_lm
-from accelcal.calib.lm_batched import STACK_BYTES, _Engines, train_lm_batched
+from accelcal.calib.lm_batched import train_lm_batched
+from accelcal.calib.lm_batched_engines import STACK_BYTES, Engines
 from accelcal.calib.lsq import Problem
 from accelcal.calib.network import MLP, init_output_lsq, init_weights
 from accelcal.calib.synthetic import synthetic_drive
@@ -235,7 +236,7 @@ def measure(name: str, args) -> dict:
     ours_t = first_time_below([r["wall_s"] for r in res.record], [r["loss"] * m for r in res.record], target)
     scipy_t = first_time_below(s_times, s_sses, target)
 
-    ad = train_adam(prob, p0, AdamOptions(lr=1e-2, epochs=args.adam_epochs, max_fail=0, target_loss=target / m))
+    ad = train_adam(prob, p0, AdamOptions(lr=1e-2, epochs=args.adam_epochs, max_fail=0, goal=target / m))
     adam_t = ad.record[-1]["wall_s"] if ad.stop_reason == "goal" else None
     adam_best = min(r["loss"] for r in ad.record) * m
     # when Adam never reaches the target within its epoch budget, report honestly how long it
@@ -320,7 +321,7 @@ def batched(args) -> dict:
     _, JT = net.forward_jacobian_t(p0s[0], prob.X)
     J = JT.T.contiguous().expand(B, -1, -1).contiguous()
     del JT
-    engines = _Engines(net, [prob] * B, STACK_BYTES)
+    engines = Engines(net, [prob] * B, STACK_BYTES)
     ids, Pm = list(range(B)), torch.stack(p0s)
 
     def dense():

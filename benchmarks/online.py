@@ -65,7 +65,7 @@ def pair_rows(pair, seeds, cache) -> list[dict]:
     kw = dict(sensor=preset, truth="kinematic", unit_seed=unit, cache=cache)
     train, test = generate_drive(scenario, seed=s_tr, **kw), generate_drive(scenario, seed=s_te, **kw)
     turn_on = drive_turn_on_sigma([train], "xyz")
-    gravity = train.meta["vehicle"]["gravity"]
+    gravity = train.record.gravity
     rows = []
     for proto in PROTOCOLS:
         online = "none" if proto == "offline" else proto

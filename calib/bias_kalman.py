@@ -76,7 +76,7 @@ consumer preset's 110 ug/rtHz, for the unmodelled terms above); ``bias_walk_m_s2
 (the order of the consumer preset's 8 ug/rts random walk, rounded up); ``grade_prior_sigma`` 0.05
 and ``bank_prior_sigma`` 0.03 (grades of a few %, crossfall 2 % plus superelevation; from memory);
 ``lateral_sigma_m_s2`` 0.1 and ``vertical_sigma_m_s2`` 0.2 (sized to slip, roll and roughness);
-``gravity_m_s2`` the standard g_n = 9.80665 (3rd CGPM; pass the local value: any error goes into
+``gravity_m_s2`` the standard g_n = G0 (3rd CGPM; pass the local value: any error goes into
 b_z); encoder 200 ppr and 0.31 m (the project's rig: a user knows the nominal radius and ppr).
 ``turn_rate_min_rad_s`` 0.03: yaw rates below it do not turn the gradient, so a consumer gyro's
 turn-on zero-rate level (1 deg/s = 0.017 rad/s, 3-sigma) is not read as a turn on a slope.

@@ -61,13 +61,8 @@ BATCHES = 10
 def power_up_key(drive, index: int):
     """What identifies a drive's power-up: (unit, power-up) from its seeds where it has them, else the
     drive itself (a recording without power-up information is one power-up)."""
-    seeds = ((getattr(drive, "meta", None) or {}).get("seeds") or {})
-    unit, power_up = seeds.get("unit_seed"), seeds.get("power_up")
-    sensor = ((getattr(drive, "meta", None) or {}).get("sensor") or {})
-    name = (sensor.get("spec") or {}).get("name") if isinstance(sensor, dict) else None
-    if isinstance(unit, int) and isinstance(power_up, int):
-        return ("power_up", name, unit, power_up)
-    return ("drive", index)
+    key = drive.record.power_up           # (sensor name, unit seed, power-up) or None
+    return ("drive", index) if key is None else ("power_up", *key)
 
 
 def labels(drives: Sequence, parts) -> np.ndarray | None:
@@ -176,30 +171,14 @@ def with_map_part(fit: Offsets, var: np.ndarray) -> Offsets:
     return Offsets(fit.offset, np.sqrt(fit.std ** 2 + var), fit.shift, fit.rows, fit.within, fit.inflation)
 
 
-def true_turn_on(drives: Sequence, parts, axes: Sequence[str]) -> np.ndarray | None:
-    """(K, n_out) the drives' true turn-on biases (drive meta ``sensor.realized.turn_on``, raw axes)
-    less their equal-weight mean, per power-up in :func:`labels` order; None where a drive does not
-    know it. A fitted offset is of the calibrated output: o_d ~ -(C (b_d - mean b)) with C the inverse
-    of the unit's scale and misalignment, i.e. -(b_d - mean b) to the unit's scale error (~1 %)."""
-    out = []
-    for members in groups(drives, parts).values():
-        d = drives[members[0]]
-        r = (((getattr(d, "meta", None) or {}).get("sensor") or {}).get("realized") or {}).get("turn_on")
-        if r is None or len(r) != 3:
-            return None
-        out.append([float(r["xyz".index(a)]) for a in axes])
-    b = np.asarray(out)
-    return b - b.mean(0)
-
-
 def summary(fit: Offsets, drives: Sequence, parts, axes: Sequence[str]) -> dict:
     """JSON-able record of the fitted offsets (``model.info["drive_offsets"]``): per power-up the
-    fitted offset and its std, the turn-on estimate -o_d and, for simulated drives, the true
-    turn-on b_d - mean b (:func:`true_turn_on`)."""
-    names = [" + ".join(drive_name(drives[i], i) for i in members) for members in groups(drives, parts).values()]
-    truth = true_turn_on(drives, parts, axes)
-    return {"axes": list(axes), "drives": names, "rows": fit.rows.tolist(),
+    fitted offset and its std, the turn-on estimate -o_d, and which of ``drives`` (indices) it holds
+    (``members``). The unit's true turn-on beside it is the evaluation layer's to add
+    (:func:`accelcal.evaluate.oracle.add_true_turn_on`): the calibrator does not know it."""
+    members = list(groups(drives, parts).values())
+    names = [" + ".join(drive_name(drives[i], i) for i in m) for m in members]
+    return {"axes": list(axes), "drives": names, "members": [list(m) for m in members], "rows": fit.rows.tolist(),
             "offset": fit.offset.tolist(), "offset_std": fit.std.tolist(),
             "turn_on_est": (-fit.offset).tolist(),
-            "turn_on_true": None if truth is None else truth.tolist(),
             "shift": fit.shift.tolist(), "gauge": "equal weight per power-up (sum of offsets = 0)"}

@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass
 
 import torch
 
-from accelcal.calib.lsq import Clock, EarlyStopping, Problem, TrainResult, record_row
+from accelcal.calib.lsq import Clock, EarlyStopping, Problem, TrainResult, record_row, stop_test
 from accelcal.calib.model import CalibrationModel
 from accelcal.calib.trainer import FitContext, Trainer
 
@@ -24,7 +24,7 @@ class GDOptions:
     epochs: int = 1000
     min_grad: float = 1e-7
     max_fail: int = 6
-    goal: float = 0.0          # stop when the training MSE is <= goal (traingd)
+    goal: float = 0.0          # stop when the training MSE is <= goal (traingd; _loop says when it is checked)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -40,7 +40,7 @@ class AdamOptions:
     epochs: int = 3000
     min_grad: float = 1e-7
     max_fail: int = 100
-    target_loss: float = 0.0   # stop as soon as the training MSE is <= this (benchmarks)
+    goal: float = 0.0          # stop when the training MSE is <= goal, as GD and LM (`calibrate --goal`)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -66,25 +66,23 @@ def mse_and_grad(problem: Problem, p: torch.Tensor) -> tuple[float, torch.Tensor
     return total, grad
 
 
-def _loop(problem: Problem, p0: torch.Tensor, val: Problem | None, epochs: int, min_grad: float,
-          max_fail: int, step, mu, target_loss: float = 0.0) -> TrainResult:
+def _loop(problem: Problem, p0: torch.Tensor, val: Problem | None, options: GDOptions | AdamOptions,
+          step, mu) -> TrainResult:
     clock = Clock()
     p = p0.detach().to(problem.X).clone()
     loss, grad = mse_and_grad(problem, p)
-    stopper = EarlyStopping(max_fail, val is not None)
+    stopper = EarlyStopping(options.max_fail, val is not None)
     val_loss = val.mse(p) if val is not None else None
     stopper.update(0, p, loss, val_loss)
     record = [record_row(0, loss, val_loss, mu, float(torch.linalg.norm(grad)), clock(), None, 0)]
     stop, epoch = None, 0
     while stop is None:
-        if loss <= target_loss:
-            stop = "goal"
-            break
-        if epoch >= epochs:
-            stop = "epochs"
-            break
-        if float(torch.linalg.norm(grad)) < min_grad:
-            stop = "min_grad"
+        # trainlm's tests at the top of each epoch, in its order and on the same numbers (lsq.stop_test,
+        # as lm.train_lm calls it): the goal against the training MSE of the current weights, before
+        # the epoch's step, so a goal the start already meets stops with 0 epochs, as LM does;
+        # ||grad MSE|| here is LM's 2 ||J^T r|| / m
+        stop = stop_test(loss, epoch, float(torch.linalg.norm(grad)), options)
+        if stop is not None:
             break
         epoch += 1
         p = step(p, grad)
@@ -107,7 +105,7 @@ def train_gd(problem: Problem, p0: torch.Tensor, options: GDOptions = GDOptions(
     def step(p, grad):
         return p - lr * grad
 
-    res = _loop(problem, p0, val, options.epochs, options.min_grad, options.max_fail, step, lr, options.goal)
+    res = _loop(problem, p0, val, options, step, lr)
     res.info["options"] = options.to_dict()
     return res
 
@@ -128,7 +126,7 @@ def train_adam(problem: Problem, p0: torch.Tensor, options: AdamOptions = AdamOp
         vhat = state["v"] / (1 - b2 ** state["t"])
         return p - o.lr * mhat / (vhat.sqrt() + o.eps)
 
-    res = _loop(problem, p0, val, o.epochs, o.min_grad, o.max_fail, step, o.lr, o.target_loss)
+    res = _loop(problem, p0, val, o, step, o.lr)
     res.info["options"] = o.to_dict()
     return res
 

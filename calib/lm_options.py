@@ -4,7 +4,7 @@ The defaults are MATLAB ``trainlm``'s ``net.trainParam`` (Hagan & Menhaj 1994: m
 mu_dec=0.1, mu_inc=10, mu_max=1e10, epochs=1000, min_grad=1e-7, max_fail=6, goal=0);
 :mod:`accelcal.calib.lm`'s docstring describes what each one does. They live in this module,
 which imports no torch, so that `accelcal calibrate --help` can print them when its parser is
-built: importing :mod:`accelcal.calib.lm` costs torch's import (1.08 s), for every command,
+built: importing :mod:`accelcal.calib.lm` costs torch's import (1.7 s CPU), for every command,
 ``accelcal --help`` included (cli.py builds every command's parser).
 """
 from __future__ import annotations

@@ -22,28 +22,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from accelcal.core.atomic import atomic_path
 from accelcal.core.errors import BadInput, require_file
 from accelcal.core.version import __version__
 from accelcal.core.vocab import AXES, TIMINGS
 
-from accelcal.calib import envelope, uncertainty
 from accelcal.calib.features import FeatureSpec, MinMax, resolve
-from accelcal.calib.linear import apply_linear
-from accelcal.calib.network import MLP
-from accelcal.calib.protocol import check_columns, drive_name, rates_differ, sample_rate
+from accelcal.calib.kinds import KINDS as _KINDS, Kind
+from accelcal.calib.protocol import drive_name, rates_differ, sample_rate
 
 FORMAT = "accelcal-model"
 FORMAT_VERSION = 1
-KINDS = ("mlp", "linear", "none")
+#: the kinds a file may name when this module is imported (the live table: :data:`accelcal.calib.kinds.KINDS`)
+KINDS = tuple(_KINDS)
 
 
 @dataclass
 class CalibrationModel:
-    """``kind``: ``mlp`` (a trained network), ``linear`` (bias + scale + misalignment) or
-    ``none`` (the raw output, for comparison)."""
+    """``kind`` names the map that reads these fields (:mod:`accelcal.calib.kinds`): ``mlp`` (a
+    trained network), ``linear`` (bias + scale + misalignment) or ``none`` (the raw output, for
+    comparison); what differs between them is asked of :attr:`map`."""
 
     kind: str
     trainer: str
@@ -73,6 +72,24 @@ class CalibrationModel:
     offset_temp: dict | None = None
 
     @property
+    def map(self) -> Kind:
+        """The kind of map (:mod:`accelcal.calib.kinds`) that reads this model's fields."""
+        return _KINDS[self.kind]
+
+    @property
+    def calibrates(self) -> bool:
+        """Something was fitted (False: the raw output itself, :attr:`accelcal.calib.kinds.Kind.calibrates`)."""
+        return self.map.calibrates
+
+    @property
+    def is_network(self) -> bool:
+        return self.map.is_network
+
+    @property
+    def has_envelope(self) -> bool:
+        return self.map.has_envelope
+
+    @property
     def spec(self) -> FeatureSpec:
         return FeatureSpec.from_dict(self.feature_spec)
 
@@ -87,7 +104,7 @@ class CalibrationModel:
     # -- prediction ----------------------------------------------------------
     def check_rate(self, drive) -> None:
         """BadInput naming the data file when its sample rate is not the training drives'."""
-        if self.sample_rate_hz is None or self.kind == "none":
+        if self.sample_rate_hz is None or not self.calibrates:
             return
         rate = sample_rate(drive)
         if rate is not None and rates_differ(rate, self.sample_rate_hz):
@@ -98,24 +115,17 @@ class CalibrationModel:
     def inputs(self, drive) -> np.ndarray:
         """The model's raw inputs for every row of ``drive``: the calibrated raw axes (``none``),
         the three raw axes (``linear``) or the feature matrix (``mlp``); columns checked."""
-        where = drive_name(drive, 0)
         self.check_rate(drive)
-        if self.kind == "mlp":
-            spec = self.spec
-            check_columns(drive, spec.required_columns(), where=where)
-            return spec.matrix(drive)
-        cols = [f"a_raw_{a}" for a in (self.axes if self.kind == "none" else AXES)]
-        check_columns(drive, cols, where=where)
-        return np.stack([np.asarray(drive[c], dtype=np.float64) for c in cols], axis=1)
+        return self.map.inputs(self, drive)
 
     def predict(self, drive) -> np.ndarray:
         """Calibrated acceleration (n, len(axes)) for every row of ``drive``."""
         return self.predict_inputs(self.inputs(drive))
 
     def predict_inputs(self, X: np.ndarray) -> np.ndarray:
-        if self.kind == "none":
-            return X
-        y = apply_linear(self.coef, X) if self.kind == "linear" else self.predict_features(X)
+        y = self.map.predict(self, X)
+        if not self.calibrates:
+            return y
         temp = self._temp_column()
         for k, col, offset in self._offset_only_columns():
             # the training truth did not move on this axis: its scale and cross-axis terms are not
@@ -130,35 +140,27 @@ class CalibrationModel:
         return y
 
     def _temp_column(self) -> int | None:
-        """The input column of the temperature reading (a network that reads it), else None."""
-        if self.kind != "mlp" or not self.offset_temp:
+        """The input column of the temperature reading (a map that reads it), else None."""
+        if not self.offset_temp:
             return None
-        cols = self.spec.columns
+        cols = self.map.input_names(self)
         return cols.index("temp") if "temp" in cols else None
 
     def shift_output(self, delta) -> None:
         """Add ``delta`` (n_out,) m/s^2 to every output: the map's constant term (a network's output
         bias b_L in normalized units, a linear calibration's d); used to move the constant to the
         equal-weight gauge of the per-drive offsets (:mod:`accelcal.calib.drive_offsets`)."""
-        delta = np.asarray(delta, dtype=np.float64)
-        if self.kind == "linear":
-            self.coef = self.coef.copy()
-            self.coef[:, 3] += delta
-        elif self.kind == "mlp":
-            n_out = self.sizes[-1]
-            k = sum(a * b + b for a, b in zip(self.sizes[:-1], self.sizes[1:])) - n_out   # b_L
-            self.params = self.params.copy()
-            self.params[k:k + n_out] += delta / (0.5 * (self.y_norm.hi - self.y_norm.lo))
+        self.map.shift_output(self, np.asarray(delta, dtype=np.float64))
 
     def _offset_only_columns(self) -> list[tuple[int, int, float]]:
         """(output index, input column of a_raw_<axis>(k), offset) per offset-only axis."""
         if not self.offset_only:
             return []
         # a linear model's inputs are the three raw axes; a network's its feature columns
-        names = [f"a_raw_{a}" for a in AXES] if self.kind == "linear" else self.spec.columns
+        names = self.map.input_names(self)
         out = []
         for a, offset in sorted(self.offset_only.items()):
-            col = f"a_raw_{a}" if self.kind == "linear" else f"a_raw_{a}(k)"
+            col = self.map.raw_input(a)
             if col not in names:
                 raise ValueError(f"offset-only axis {a!r} needs input {col!r}, which the model does not have")
             out.append((self.axes.index(a), names.index(col), float(offset)))
@@ -174,13 +176,7 @@ class CalibrationModel:
         """Predictive std for the raw inputs ``X`` of :meth:`inputs` (:mod:`accelcal.calib.uncertainty`)."""
         if self.unc_cov is None or self.unc_sigma is None:
             return None
-        if self.kind == "linear":
-            std = uncertainty.linear_std(X, self.unc_cov, self.unc_sigma)
-        else:
-            net = uncertainty.free_net(self.sizes, self.skip, self.clamp)
-            Z = self.x_norm.forward(X)
-            std = uncertainty.network_std(net, self.params, Z, self.unc_cov, self.unc_sigma)
-            std = std * 0.5 * (self.y_norm.hi - self.y_norm.lo)
+        std = self.map.std(self, X)
         for k, _, _ in self._offset_only_columns():
             std[:, k] = np.nan    # the unidentified scale error is unknown: no band is honest there
         return std
@@ -188,30 +184,17 @@ class CalibrationModel:
     def envelope(self, drive) -> dict | None:
         """Share of ``drive``'s rows outside the training envelope (:func:`accelcal.calib.envelope.summary`);
         None for models without one (``none``, ``linear``)."""
-        if self.kind != "mlp":
+        if not self.has_envelope:
             return None
         return self.envelope_inputs(self.inputs(drive))
 
     def envelope_inputs(self, X: np.ndarray) -> dict | None:
-        if self.kind != "mlp":
-            return None
-        spec = self.spec
-        return envelope.summary(self.x_norm.forward(X), envelope.checked_inputs(spec), spec.columns)
+        return self.map.envelope(self, X) if self.has_envelope else None
 
     def predict_features(self, X: np.ndarray) -> np.ndarray:
-        """Network output for raw (un-normalized) feature rows ``X``."""
-        net = MLP(tuple(self.sizes), skip=self.skip, clamp=self.clamp)
-        Zn = self.x_norm.forward(X)
-        Z = torch.as_tensor(Zn, dtype=torch.float64)
-        p = torch.as_tensor(self.params, dtype=torch.float64)
-        with torch.no_grad():
-            out = []
-            for s in range(0, Z.shape[0], 1 << 16):
-                out.append(net.forward(p, Z[s:s + (1 << 16)]))
-            y = torch.cat(out).numpy() if out else np.zeros((0, net.n_out))
-        if self.extension is not None:
-            y = envelope.extend(y, Zn, self.extension)
-        return self.y_norm.inverse(y)
+        """The map's own output for raw (un-normalized) input rows ``X`` (a network's for feature rows),
+        without the offset-only axes of :meth:`predict_inputs`."""
+        return self.map.predict(self, X)
 
     # -- persistence -----------------------------------------------------------
     def meta(self) -> dict:
@@ -282,8 +265,8 @@ class CalibrationModel:
             raise BadInput(f"'format_version' is {meta.get('format_version')!r}, expected {FORMAT_VERSION}",
                            source=where)
         kind = meta.get("kind")
-        if kind not in KINDS:
-            raise BadInput(f"'kind' is {kind!r}, expected one of {KINDS}", source=where)
+        if not isinstance(kind, str) or kind not in _KINDS:
+            raise BadInput(f"'kind' is {kind!r}, expected one of {tuple(_KINDS)}", source=where)
         m_axes = tuple(meta.get("axes") or ())
         if not m_axes or any(a not in AXES for a in m_axes):
             raise BadInput(f"'axes' is {meta.get('axes')!r}", source=where)
@@ -302,30 +285,7 @@ class CalibrationModel:
             model.sample_rate_hz = float(rate)
         model.offset_only = _offset_only(meta.get("offset_only"), m_axes, where)
         model.offset_temp = _offset_temp(meta.get("offset_temp"), model.offset_only, where)
-        if kind == "mlp":
-            try:
-                net = MLP(model.sizes, skip=model.skip, clamp=model.clamp)
-            except ValueError as exc:
-                raise BadInput(f"'sizes' {list(model.sizes)}: {exc}", source=where) from None
-            if net.n_in != spec.n_inputs or net.n_out != len(m_axes):
-                raise BadInput(f"'sizes' {list(model.sizes)} do not fit {spec.n_inputs} inputs and "
-                               f"{len(m_axes)} outputs", source=where)
-            if model.params.shape != (net.n_params,) or not np.isfinite(model.params).all():
-                raise BadInput(f"'params' has shape {model.params.shape} (expected ({net.n_params},)) "
-                               "or non-finite values", source=where)
-            for nm, n in (("x", net.n_in), ("y", net.n_out)):
-                lo, hi = arrays[f"{nm}_lo"], arrays[f"{nm}_hi"]
-                if lo.shape != (n,) or hi.shape != (n,) or not (hi > lo).all():
-                    raise BadInput(f"'{nm}_lo'/'{nm}_hi' normalization is malformed", source=where)
-            model.x_norm = MinMax(arrays["x_lo"], arrays["x_hi"])
-            model.y_norm = MinMax(arrays["y_lo"], arrays["y_hi"])
-            if "ext_L" in arrays:
-                model.extension = _array(arrays, "ext_L", (net.n_out, net.n_in), where)
-            model._load_uncertainty(arrays, (net.n_params, net.n_params), where)
-        elif kind == "linear":
-            if model.coef.shape != (len(m_axes), 4) or not np.isfinite(model.coef).all():
-                raise BadInput(f"'coef' has shape {model.coef.shape}, expected ({len(m_axes)}, 4)", source=where)
-            model._load_uncertainty(arrays, (len(m_axes), 4, 4), where)
+        model.map.check_loaded(model, arrays, where)
         if features is not None:
             want = resolve(features, m_axes, spec.noise_seed)
             if want.to_dict() != spec.to_dict():
@@ -335,18 +295,6 @@ class CalibrationModel:
             raise BadInput(f"model calibrates axes {''.join(m_axes)!r}, not {''.join(axes)!r}",
                            source=where, field="--axes")
         return model
-
-    def _load_uncertainty(self, arrays: dict, cov_shape: tuple, where: str) -> None:
-        """Both uncertainty arrays or neither; shapes and values checked."""
-        have = [k for k in ("unc_cov", "unc_sigma") if k in arrays]
-        if not have:
-            return
-        if len(have) == 1:
-            raise BadInput(f"model file has {have[0]!r} without its partner", source=where)
-        self.unc_cov = _array(arrays, "unc_cov", cov_shape, where)
-        self.unc_sigma = _array(arrays, "unc_sigma", (len(self.axes),), where)
-        if (self.unc_sigma < 0).any():
-            raise BadInput("'unc_sigma' has a negative standard deviation", source=where)
 
 
 def _offset_only(value, axes: tuple[str, ...], where: str) -> dict | None:
@@ -371,10 +319,3 @@ def _offset_temp(value, offset_only: dict | None, where: str) -> dict | None:
     if not ok:
         raise BadInput(f"'offset_temp' is {value!r}, expected {{offset-only axis: [slope, reference]}}", source=where)
     return {str(a): [float(v[0]), float(v[1])] for a, v in value.items()} or None
-
-
-def _array(arrays: dict, name: str, shape: tuple, where: str) -> np.ndarray:
-    a = np.asarray(arrays[name])
-    if a.shape != tuple(shape) or not np.issubdtype(a.dtype, np.floating) or not np.isfinite(a).all():
-        raise BadInput(f"{name!r} has shape {a.shape} (expected {tuple(shape)}) or non-finite values", source=where)
-    return a.astype(np.float64)

@@ -93,8 +93,8 @@ def correct_model(method: str, model, pred, std, spans, gravity: float, new_offs
 
 def kalman_config(drive, gravity: float) -> bias_kalman.BiasKalmanConfig:
     """The filter's geometry from what the drive's metadata says of the car (module docstring)."""
-    meta = getattr(drive, "meta", None) or {}
-    enc, veh = meta.get("encoder") or {}, meta.get("vehicle") or {}
+    rec = drive.record
+    enc, veh = rec.encoder or {}, rec.vehicle or {}
     # no vertical pseudo-measurement: it takes the crests and dips of a hilly road for offset
     # (benchmarks/online.py, country-road consumer 0 -> 1, z: 0.0114 m/s^2 offline, 0.0603 with it)
     kw: dict = {"gravity_m_s2": float(gravity), "use_vertical": False}
@@ -182,7 +182,7 @@ def rescore(report, test_drives, method: str, gravity: float = STANDARD_GRAVITY)
     rows, preds, used = [], {}, None
     for name, model in report.models.items():
         mine = [dict(r) for r in report.rows if r["trainer"] == name]
-        if method == "none" or model.kind == "none" or model.unc_sigma is None:
+        if method == "none" or not model.calibrates or model.unc_sigma is None:
             preds[name] = report.test["predictions"][name]
             rows += [{**r, "online": "none"} for r in mine]
             continue

@@ -7,7 +7,7 @@ from accelcal.core.atomic import atomic_path
 
 
 def _pyplot():
-    # matplotlib costs 0.38 s to import; only --plot (and the demo's figure) needs it
+    # matplotlib costs 0.24 s of CPU to import; only --plot (and the demo's figure) needs it
     import matplotlib
 
     matplotlib.use("Agg")
@@ -53,7 +53,7 @@ def plot_report(report, path, *, max_points: int = 4000, summary_rows=None) -> N
     (error bars) is added, unexcited axes hatched."""
     plt = _pyplot()
     axes = report.axes
-    nets = [k for k, m in report.models.items() if m.kind == "mlp"]
+    nets = [k for k, m in report.models.items() if m.is_network]
     nrows = len(axes) + (1 if nets else 0) + (1 if summary_rows else 0)
     fig, ax = plt.subplots(nrows, 1, figsize=(10, 2.6 * nrows), squeeze=False)
     t = report.test["t"]
@@ -64,7 +64,7 @@ def plot_report(report, path, *, max_points: int = 4000, summary_rows=None) -> N
         h.plot(t[::step], report.test["truth"][::step, k], color="k", lw=1.0,
                label=f"truth ({report.info.get('scored_against')})")
         for name, pred in report.test["predictions"].items():
-            if report.models[name].kind == "none":   # the raw output is drawn already
+            if not report.models[name].calibrates:   # the raw output is drawn already
                 continue
             h.plot(t[::step], pred[::step, k], lw=0.8, label=name)
         h.set_ylabel(f"{a} [m/s^2]")

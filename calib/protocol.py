@@ -41,6 +41,7 @@ import numpy as np
 
 from accelcal.core.errors import BadInput
 from accelcal.core.quality import usable_rows as _usable
+from accelcal.core.units import G0
 from accelcal.core.vocab import AXES, REFERENCES, TIMINGS
 
 
@@ -191,7 +192,7 @@ def make_parts(drive, i: int, spec, columns: Columns, axes: tuple[str, ...], fra
     (:func:`encoder_ends`)."""
     where = drive_name(drive, i)
     raw_cols = [f"a_raw_{a}" for a in axes]
-    check_columns(drive, ["t", *columns.target, *columns.truth, *raw_cols, *spec.required_columns()], where=where)
+    check_columns(drive, ["t", *columns.target, *columns.truth, *raw_cols, *spec.required_columns(drive)], where=where)
     X = spec.matrix(drive)
     T = np.stack([np.asarray(drive[c], dtype=np.float64) for c in columns.target], axis=1)
     E = np.stack([np.asarray(drive[c], dtype=np.float64) for c in columns.truth], axis=1)
@@ -247,13 +248,13 @@ def usable_rows(drive, max_delay: int, columns=("a_raw_x", "a_raw_y", "a_raw_z")
 
 def _rail(drive) -> float | None:
     """The simulated part's range in m/s^2 (its output is clipped there; inf for a part simulated without
-    saturation), None for a recording."""
-    spec = (((getattr(drive, "meta", None) or {}).get("sensor") or {}).get("spec") or {})
-    out = spec.get("output") if isinstance(spec, dict) else None
-    g = (out or {}).get("range_g") if isinstance(out, dict) else None
-    if not isinstance(g, (int, float)):
+    saturation), None for a recording: from the spec's ``output`` table (the datasheet, not the unit)."""
+    sensor = drive.record.sensor
+    out = None if sensor is None else sensor.section("output")
+    g = None if out is None else out.get("range_g")
+    if isinstance(g, bool) or not isinstance(g, (int, float)):
         return None
-    return float(g) * 9.80665 if out.get("saturation", True) else float("inf")
+    return float(g) * G0 if out.get("saturation", True) else float("inf")
 
 
 def usable_for(drive, spec, axes) -> np.ndarray | None:
@@ -286,10 +287,9 @@ RATE_RTOL = 1e-3
 def sample_rate(drive) -> float | None:
     """The output data rate (Hz): the drive's meta ``odr_hz`` where present, else 1 / the median
     step of its time column ``t``; None with fewer than two rows or no time column."""
-    meta = getattr(drive, "meta", None) or {}
-    odr = meta.get("odr_hz")
-    if isinstance(odr, (int, float)) and not isinstance(odr, bool) and np.isfinite(odr) and odr > 0:
-        return float(odr)
+    odr = drive.record.odr_hz           # checked positive and finite when the record was built
+    if odr is not None:
+        return odr
     if "t" not in drive:
         return None
     t = np.asarray(drive["t"], dtype=np.float64)
@@ -304,13 +304,6 @@ def rates_differ(a: float, b: float) -> bool:
 
 
 def unit_of(drive) -> tuple[str, int] | None:
-    """The sensor unit a drive was recorded with: (``sensor.name``, unit seed) from its meta
-    (``seeds.unit_seed``, else ``unit_seed``); None for a recording that does not say."""
-    meta = getattr(drive, "meta", None) or {}
-    sensor = meta.get("sensor")
-    name = sensor.get("name") if isinstance(sensor, dict) else None
-    seeds = meta.get("seeds") if isinstance(meta.get("seeds"), dict) else {}
-    seed = seeds.get("unit_seed", meta.get("unit_seed"))
-    if name is None or seed is None:
-        return None
-    return str(name), int(seed)
+    """The sensor unit a drive was recorded with: (sensor name, unit seed) from its record
+    (:attr:`accelcal.core.record.DriveRecord.unit`); None for a recording that does not say."""
+    return drive.record.unit

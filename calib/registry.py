@@ -7,7 +7,7 @@ its place in ``--trainer all`` and in the tables.
 
 The entries name a trainer without importing it, as gymnasium registers an environment by its
 id and ``entry_point="module:Class"`` (``gymnasium.envs.registration.register``) and imports the
-module on ``gymnasium.make``: every trainer module imports torch (1.08 s), and cli.py builds
+module on ``gymnasium.make``: every trainer module imports torch (1.7 s CPU), and cli.py builds
 every command's parser, so ``accelcal --help``, ``accelcal calibrate --help`` and the sweep
 workers' name checks read names and titles from the entries, and a trainer's module is imported
 the first time the trainer is looked up. The loaded trainer must carry its entry's name and

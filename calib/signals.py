@@ -7,9 +7,11 @@ from __future__ import annotations
 import numpy as np
 
 from accelcal.core.errors import BadInput
+from accelcal.core.units import G0
 
-#: standard gravity g_n, m/s^2 (3rd CGPM, 1901; BIPM SI Brochure): the default local g of |f| = g
-STANDARD_GRAVITY = 9.80665
+#: standard gravity g_n, m/s^2 (3rd CGPM, 1901; BIPM SI Brochure): the default local g of |f| = g;
+#: the one constant of :mod:`accelcal.core.units`
+STANDARD_GRAVITY = G0
 
 
 def per_axis(name: str, value, *, positive: bool) -> np.ndarray:

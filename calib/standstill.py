@@ -66,7 +66,7 @@ output uses rows ``<= k`` only. It needs no part of the simulator and works on a
    stops at different headings or by a grade reference, separates the two. Only z is
    attitude-free to first order, and only when ``gravity`` is the local value.
 
-   **Gravity.** ``gravity`` defaults to the standard acceleration of gravity g_n = 9.80665 m/s^2
+   **Gravity.** ``gravity`` defaults to the standard acceleration of gravity g_n = G0
    (3rd CGPM, 1901; BIPM SI Brochure, 9th ed.), the same g the datasheets' mg refer to. Local
    gravity ranges from about 9.780 m/s^2 at the equator to 9.832 m/s^2 at the poles (normal
    gravity, WGS-84 / Somigliana; Groves sec. 2.4.7, from memory), and any error in the value

@@ -5,7 +5,9 @@ blocks, normalization on the training block, ONE network and ONE set of initial 
 hands every requested trainer the same :class:`FitContext`; the trainer returns a
 :class:`accelcal.calib.model.CalibrationModel`, and ``calibrate`` evaluates all of them on the
 same test rows. Adding a trainer is one module that defines a :class:`Trainer` and one entry
-in :mod:`accelcal.calib.registry`; nothing else names trainers.
+in :mod:`accelcal.calib.registry`; nothing else names trainers. A trainer whose map is neither a
+network nor the linear calibration declares its map as a kind of :mod:`accelcal.calib.kinds`
+(inputs, prediction, band, what its file holds) and returns a model of that ``kind``.
 """
 from __future__ import annotations
 

@@ -199,32 +199,42 @@ def offset_map_var(model, X: np.ndarray, lab: np.ndarray, sigma: np.ndarray, raw
     eq. 5.3) and Cov(p) that of the fit with free offsets (the projected J). On an axis the drives
     barely excite, the scale and the offsets trade places (their regressors' drive means differ by
     the turn-on biases themselves): this is what says so. ``X``: the model's raw inputs of the training
-    rows; ``sigma`` (n_out,) m/s^2: the residual std, inflated for correlation in time."""
-    K = int(lab.max()) + 1
-    n_d = np.bincount(lab, minlength=K).astype(np.float64)
-    if model.kind == "linear":
-        cov, _ = linear_cov(drive_offsets.within(raw3, lab), sigma)          # (n_out, 4, 4)
-        A = design(raw3)
-        mean = np.stack([A[lab == d].mean(0) for d in range(K)])            # (K, 4)
-        c = mean - mean.mean(0)
-        var = np.einsum("kp,jpq,kq->kj", c, cov, c)
-    else:
-        scale = 0.5 * (model.y_norm.hi - model.y_norm.lo)
-        net = free_net(model.sizes, model.skip, model.clamp)
-        Z = model.x_norm.forward(X)
-        cov, _ = network_cov(net, model.params, Z, sigma / scale, lab)
-        sums = np.zeros((net.n_params, K, net.n_out))
-        s = 0
-        for G in _jacobians(net, model.params, Z):
-            for j in range(net.n_out):
-                sums[:, :, j] += _group_sums(G[:, :, j], lab[s:s + G.shape[1]], K)
-            s += G.shape[1]
-        mean = sums / n_d[None, :, None]
-        c = mean - mean.mean(1, keepdims=True)
-        var = np.einsum("pkj,pq,qkj->kj", c, cov, c) * scale[None, :] ** 2
+    rows; ``sigma`` (n_out,) m/s^2: the residual std, inflated for correlation in time; ``raw3``: a
+    callable giving the training rows' three raw axes, for a map on them (the model's kind,
+    :mod:`accelcal.calib.kinds`, picks :func:`linear_offset_var` or :func:`network_offset_var`)."""
+    var = model.map.offset_map_var(model, X, lab, sigma, raw3)
     for a in (model.offset_only or {}):     # a constant there: no map to be wrong
         var[:, model.axes.index(a)] = 0.0
     return np.maximum(var, 0.0)
+
+
+def linear_offset_var(raw3: np.ndarray, lab: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """:func:`offset_map_var` of the linear calibration on the training rows' raw axes ``raw3``."""
+    K = int(lab.max()) + 1
+    cov, _ = linear_cov(drive_offsets.within(raw3, lab), sigma)          # (n_out, 4, 4)
+    A = design(raw3)
+    mean = np.stack([A[lab == d].mean(0) for d in range(K)])            # (K, 4)
+    c = mean - mean.mean(0)
+    return np.einsum("kp,jpq,kq->kj", c, cov, c)
+
+
+def network_offset_var(model, X: np.ndarray, lab: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """:func:`offset_map_var` of a network model on its raw feature rows ``X``."""
+    K = int(lab.max()) + 1
+    n_d = np.bincount(lab, minlength=K).astype(np.float64)
+    scale = 0.5 * (model.y_norm.hi - model.y_norm.lo)
+    net = free_net(model.sizes, model.skip, model.clamp)
+    Z = model.x_norm.forward(X)
+    cov, _ = network_cov(net, model.params, Z, sigma / scale, lab)
+    sums = np.zeros((net.n_params, K, net.n_out))
+    s = 0
+    for G in _jacobians(net, model.params, Z):
+        for j in range(net.n_out):
+            sums[:, :, j] += _group_sums(G[:, :, j], lab[s:s + G.shape[1]], K)
+        s += G.shape[1]
+    mean = sums / n_d[None, :, None]
+    c = mean - mean.mean(1, keepdims=True)
+    return np.einsum("pkj,pq,qkj->kj", c, cov, c) * scale[None, :] ** 2
 
 
 def coverage(truth: np.ndarray, pred: np.ndarray, std: np.ndarray, k: float = 2.0) -> np.ndarray:
@@ -251,9 +261,7 @@ def fit_model(model, ctx, train_parts, val_parts, train, between_prior=None) -> 
     held = None
     if source == "validation":
         def regressors(p):
-            if model.kind == "linear":
-                return model.inputs(train[p.drive])[p.rows]
-            return model.x_norm.forward(p.X)
+            return model.map.band_regressors(model, train[p.drive], p)
         held = held_out_offsets([(regressors(p), p.T) for p in train_parts],
                                 [(regressors(p), p.T) for p in val_parts])
     sigma, info = residual_sigma(resid, held, between_prior=between_prior)
@@ -263,13 +271,5 @@ def fit_model(model, ctx, train_parts, val_parts, train, between_prior=None) -> 
     # part it was multiplied by an ill-conditioned J^T J (measured: highway consumer 3 -> 4, x,
     # band 0.13 m/s^2 mean sigma and coverage 1.00 for an error of 0.018)
     within = np.asarray(info["within_std"], dtype=np.float64)
-    if model.kind == "linear":
-        model.unc_sigma = sigma
-        model.unc_cov, rank = linear_cov(ctx.within(ctx.raw3()), within)
-    else:
-        scale = 0.5 * (model.y_norm.hi - model.y_norm.lo)
-        model.unc_sigma = sigma / scale
-        net = free_net(model.sizes, model.skip, model.clamp)
-        Z = ctx.train.X.detach().cpu().numpy()
-        model.unc_cov, rank = network_cov(net, model.params, Z, within / scale, ctx.groups)
+    rank = model.map.fit_band(model, ctx, sigma, within)    # the kind's own formula (module docstring)
     model.info["uncertainty"] = {"from": source, "rank": rank, "sigma": sigma.tolist(), **info}

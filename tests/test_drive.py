@@ -132,18 +132,19 @@ BAD_CASES = ["missing", "folder", "not_parquet", "no_meta", "bad_json", "future_
 @pytest.mark.parametrize("case", BAD_CASES)
 def test_bad_drive_file_exit_2_specific_message(case, tmp_path, drive_columns, capsys):
     path, expected = _case(case, tmp_path, drive_columns)
+    before = sorted((p.name, p.read_bytes() if p.is_file() else None) for p in tmp_path.iterdir())
     with pytest.raises(BadInput) as exc:
         Drive.load(path)
     assert expected in str(exc.value)
     assert str(path) in str(exc.value)
-    # Through the CLI: exit 2, one line on stderr, nothing on stdout, the file untouched.
-    before = path.read_bytes() if path.is_file() else None
-    rc = main(["import", str(path), "--out", str(tmp_path / "o.parquet")]) if case == "not_parquet" else None
-    if rc is not None:
-        err = capsys.readouterr().err
-        assert rc == 2 and len(err.strip().splitlines()) == 1
-    if before is not None:
-        assert path.read_bytes() == before
+    # Through the CLI (a command that reads drive files, with an output to write): exit 2, one line on
+    # stderr naming the file and the problem, nothing on stdout; neither the load nor the command touched
+    # the file or wrote an output.
+    rc = main(["calibrate", str(path), "--trainer", "linear", "--save", str(tmp_path / "m.npz"), "--quiet"])
+    out, err = capsys.readouterr()
+    assert rc == 2 and out == "", (rc, out, err)
+    assert len(err.strip().splitlines()) == 1 and expected in err and str(path) in err, err
+    assert sorted((p.name, p.read_bytes() if p.is_file() else None) for p in tmp_path.iterdir()) == before
 
 
 # --- importing a user's recording -------------------------------------------------------------

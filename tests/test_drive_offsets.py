@@ -11,6 +11,7 @@ from scipy.optimize import least_squares
 
 from accelcal.calib import drive_offsets as do
 from accelcal.calib.api import calibrate
+from accelcal.evaluate.oracle import add_true_turn_on
 from accelcal.calib.first_order import mse_and_grad
 from accelcal.calib.lm import LMOptions, train_lm
 from accelcal.calib.lsq import Problem
@@ -152,8 +153,8 @@ def test_fitted_offsets_match_the_true_turn_on_differences(three_power_ups):
     on the highway, against 0.004 of noise, so the fitted z scale is attenuated by the noise in the
     regressor (errors in variables: 0.81 where the unit has 1) and the offsets with it, a bias no
     variance covers."""
-    rep = calibrate(three_power_ups, trainers=("lm", "fir", "linear"), axes="xy", features="taps",
-                    hidden=(3,), seed=0, with_uncertainty=False)
+    rep = add_true_turn_on(calibrate(three_power_ups, trainers=("lm", "fir", "linear"), axes="xy", features="taps",
+                                     hidden=(3,), seed=0, with_uncertainty=False), three_power_ups)
     true = None
     for name in ("lm", "fir", "linear"):
         info = rep.models[name].info["drive_offsets"]

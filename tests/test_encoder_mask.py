@@ -55,13 +55,32 @@ def test_the_mask_is_the_simulators_ends_span_and_only_for_the_encoder():
 
 
 def test_encoder_ends_flag(tmp_path, capsys):
-    clean, bad, test = _drives()
-    bad.save(tmp_path / "bad.parquet")
+    """``--encoder-ends 2`` leaves 2 s out at each end: a drive spoilt between 1.2 and 1.8 s (inside 2 s,
+    outside the default 1 s) then fits the clean drive's model to the bit, and the spoilt span does
+    reach a fit that leaves only the default second out."""
+    clean, _, test = _drives()
+    t = clean["t"]
+    late = dict(clean.columns)
+    late["a_enc"] = np.where((t >= t[0] + 1.2) & (t < t[0] + 1.8), late["a_enc"] + 5.0, late["a_enc"])
+    late = Drive(late, dict(clean.meta))
+    assert not np.array_equal(_fit(late, test)[1], _fit(clean, test)[1])    # the default 1 s keeps it in
     test.save(tmp_path / "test.parquet")
-    args = ["calibrate", str(tmp_path / "bad.parquet"), "--test", str(tmp_path / "test.parquet"), "--trainer", "fir",
-            "--reference", "encoder", "--features", "taps", "--quiet", "--json"]
-    assert main(args + ["--encoder-ends", "2"]) == 0
-    assert json.loads(capsys.readouterr()[0])["info"]["encoder_ends"]["seconds"] == 2.0
+    res = {}
+    for name, d in (("clean", clean), ("late", late)):
+        d.save(tmp_path / f"{name}.parquet")
+        args = ["calibrate", str(tmp_path / f"{name}.parquet"), "--test", str(tmp_path / "test.parquet"),
+                "--trainer", "fir", "--reference", "encoder", "--features", "taps", "--quiet", "--json",
+                "--save", str(tmp_path / f"{name}.npz")]
+        assert main(args + ["--encoder-ends", "2"]) == 0
+        res[name] = json.loads(capsys.readouterr()[0])
+    n_end = int((t < t[0] + 2.0).sum() + (t > t[-1] - 2.0).sum())
+    assert res["late"]["info"]["encoder_ends"] == {"seconds": 2.0, "rows": {str(tmp_path / "late.parquet"): n_end}}
+    assert [r["rmse"] for r in res["late"]["results"]] == [r["rmse"] for r in res["clean"]["results"]]
+    with np.load(tmp_path / "late.npz") as a, np.load(tmp_path / "clean.npz") as b:
+        assert sorted(a.files) == sorted(b.files)
+        for k in a.files:
+            if a[k].dtype.kind in "fiub":
+                np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     assert main(args + ["--encoder-ends", "-1"]) == 2
     err = json.loads(capsys.readouterr()[0])["error"]
     assert err["field"] == "--encoder-ends"

@@ -372,3 +372,58 @@ def test_training_curve_is_in_the_units_it_says(ws):
             assert tr[k] == pytest.approx(direct, rel=1e-6)
         else:
             assert rmse_unit(m).startswith("normalized")
+
+
+# --- issue 35's slips ------------------------------------------------------------------------------
+
+def test_every_listed_scenario_drives_and_a_fileless_manoeuvre_too(tmp_path, capsys):
+    """`accelcal scenarios` listed `lane-change` (a built-in manoeuvre no file names) while `drive
+    --scenario lane-change` exited 2 with "unknown scenario 'lane-change' (did you mean 'lane-change'?)":
+    every listed name passes drive's check, and the manoeuvre drives to the pipeline's own drive."""
+    from accelcal.core.errors import BadInput, did_you_mean
+    from accelcal.sim import pipeline
+    from accelcal.sim.path import manoeuvres, scenario
+
+    assert main(["scenarios", "--json"]) == 0
+    names = [r["name"] for r in json.loads(capsys.readouterr().out)["scenarios"]]
+    fileless = [n for n in manoeuvres.KINDS if n not in scenario._scenario_files()]
+    assert "lane-change" in fileless and set(fileless) <= set(names)
+    for n in names:
+        spec = scenario.check_scenario(n)
+        assert (spec is None) == (n in fileless), n
+    out = tmp_path / "lc.parquet"
+    rc = main(["drive", "--scenario", "lane-change", "--duration", "3", "--out", str(out), "--quiet", "--json"])
+    assert rc == 0, capsys.readouterr().err
+    assert json.loads(capsys.readouterr().out)["scenario"] == "lane-change"
+    want = pipeline.generate_drive("lane-change", duration=3.0)
+    got = Drive.load(out)
+    assert set(got.columns) == set(want.columns)
+    for k, v in want.columns.items():
+        np.testing.assert_array_equal(got[k], v, err_msg=k)
+    # a name that is known but not a file is never its own "did you mean"
+    with pytest.raises(BadInput) as exc:
+        scenario.load_scenario("lane-change")
+    assert "did you mean" not in str(exc.value) and "built-in manoeuvre" in str(exc.value)
+    assert did_you_mean("lane-change", manoeuvres.KINDS) == ""
+    assert main(["drive", "--scenario", "lane-change", "--driver", "calm", "--out", str(tmp_path / "x.parquet"),
+                 "--quiet"]) == 2
+    assert "--driver" in capsys.readouterr().err
+
+
+def test_the_synthetic_evaluator_sweeps_keys_the_sensor_schema_knows():
+    """The stand-in evaluator read `bias.instability_ug`, a key the sensor schema rejects (a sweep of it
+    fails on the real evaluator): each key it follows is a schema key, and sweeping it moves the cell."""
+    from accelcal.evaluate.stress import synthetic
+    from accelcal.sim.sensor.spec import SensorSpec
+
+    schema = SensorSpec.schema()
+    for key in (synthetic.NOISE_KEY, synthetic.INSTABILITY_KEY):
+        sec, name = key.split(".")
+        assert name in schema.get(sec, {}), key
+
+        def raw(value):
+            cell = {"scenario": "brake", "sensor": "consumer", "params": {key: value}, "seed": 0, "trainer": "lm",
+                    "protocol": "same"}
+            return synthetic.evaluate({"cell": cell, "settings": {"axes": ["x"]}, "options": {}})["rows"][0]["raw_rmse"]
+
+        assert raw(1000.0) > raw(10.0), key

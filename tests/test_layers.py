@@ -4,101 +4,35 @@ Every ``import`` is read from the source (those inside functions too, which hide
 graph), resolved to a module of the package, and checked against the layers of
 ``accelcal/__init__.py``: core < {sim, calib} < {evaluate, viewer} < cli/commands, with the
 simulator and the calibrator side by side, and the evaluation layer and the viewer (neither of a pair
-imports the other).
+imports the other). The walker and the rules live in :mod:`accelcal.core.layers`, which also prints
+the README's "Architecture" section (checked here against the README).
 """
 from __future__ import annotations
 
 import ast
-import importlib
-import pkgutil
+import re
 from pathlib import Path
 
 import pytest
 
-import accelcal
+from accelcal.core import layers
+from accelcal.core.layers import LAYERS, SIDE_BY_SIDE, SIM_ROOMS  # noqa: F401  (the rules, for the tests below)
 
-#: module-name prefix -> layer (the longest matching prefix wins)
-LAYERS = {
-    "accelcal": 0, "accelcal.core": 0, "accelcal.models": 0, "accelcal.scenarios": 0, "accelcal.sweeps": 0,
-    "accelcal.sim": 1, "accelcal.calib": 1,
-    "accelcal.evaluate": 2,
-    "accelcal.viewer": 2,
-    "accelcal.cli": 3, "accelcal.commands": 3, "accelcal.__main__": 3,
-}
-#: packages of one layer that must not import each other: the simulator and the calibrator; the
-#: evaluation layer and the viewer (the viewer is handed what it shows, the evaluation never draws)
-SIDE_BY_SIDE = (("accelcal.sim", "accelcal.calib"), ("accelcal.evaluate", "accelcal.viewer"))
-#: the rooms of the simulator and what each may import of the others (README, "How a drive is
-#: made"): the seed tree serves every room; the vehicle reads paths and roads; the sensor corrupts
-#: whatever truth it is handed and reads neither; the top floor (pipeline, trajectory, the package
-#: itself) joins them all.
-SIM_ROOMS = {
-    "accelcal.sim.seeds": set(),
-    "accelcal.sim.path": {"accelcal.sim.seeds"},
-    "accelcal.sim.vehicle": {"accelcal.sim.seeds", "accelcal.sim.path"},
-    "accelcal.sim.sensor": {"accelcal.sim.seeds"},
-    "accelcal.sim": {"accelcal.sim.seeds", "accelcal.sim.path", "accelcal.sim.vehicle", "accelcal.sim.sensor"},
-}
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
 
-
-def _modules() -> dict[str, Path]:
-    """Every module of the installed package and its source file (through the package-dir map)."""
-    out = {}
-    # the mapped folders are walked from their own package: the editable finder of a
-    # checkout does not list them under accelcal.__path__
-    for root in sorted({p for p in LAYERS if p != "accelcal.__main__" and p != "accelcal.cli"}):
-        pkg = importlib.import_module(root)
-        out[root] = Path(pkg.__file__)
-        for info in pkgutil.walk_packages(pkg.__path__, root + "."):
-            spec = importlib.util.find_spec(info.name)
-            if spec is not None and spec.origin and spec.origin.endswith(".py"):
-                out[info.name] = Path(spec.origin)
-    return out
-
-
-def _imports(name: str, path: Path, known: set[str]) -> list[tuple[str, int, str]]:
-    """(imported name, line, how) for each import statement of one module, resolved."""
-    tree = ast.parse(path.read_text(), str(path))
-    is_pkg = path.name == "__init__.py"
-    out = []
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            out += [(a.name, node.lineno, "import") for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = name.split(".") if is_pkg else name.split(".")[:-1]
-                base = base[: len(base) - (node.level - 1)]
-                target = ".".join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module or ""
-            for a in node.names:
-                sub = f"{target}.{a.name}"
-                out.append((sub if sub in known else target, node.lineno, "from"))
-    return out
-
-
-def _layer(mod: str) -> tuple[int, str]:
-    best = max((p for p in LAYERS if mod == p or mod.startswith(p + ".")), key=len)
-    return LAYERS[best], best
+_modules = layers.modules
+_imports = layers.imports
+_layer = layers.layer
+_room = layers.sim_room
+_inner_imports = layers.inner_imports
 
 
 @pytest.fixture(scope="module")
 def graph():
-    mods = _modules()
-    known = set(mods)
-    edges: dict[str, dict[str, int]] = {m: {} for m in mods}
-    foreign: list[str] = []
-    for m, p in mods.items():
-        for target, line, _ in _imports(m, p, known):
-            top = target.split(".")[0]
-            if top in ("sim", "calib", "models", "scenarios", "sweeps"):
-                foreign.append(f"{p}:{line} imports {target!r}: the package's modules live under accelcal.")
-            t = target
-            while t not in known and "." in t:
-                t = t.rsplit(".", 1)[0]
-            if t in known and t != m and t.startswith("accelcal"):
-                edges[m].setdefault(t, line)
-    return mods, edges, foreign
+    """(modules: name -> source file, edges: module -> {imported module: line}, bare-folder imports)."""
+    g = layers.build_graph()
+    return g.modules, g.edges, g.foreign
 
 
 def test_the_walk_sees_every_layer(graph):
@@ -115,107 +49,63 @@ def test_no_import_of_the_bare_folder_names(graph):
 
 
 def test_no_import_points_up_or_sideways(graph):
-    mods, edges, _ = graph
-    bad = []
-    for m, targets in edges.items():
-        lm, pm = _layer(m)
-        for t, line in targets.items():
-            lt, pt = _layer(t)
-            if lt > lm:
-                bad.append(f"{mods[m]}:{line}: {m} (layer {lm}) imports {t} (layer {lt})")
-            elif lt == lm and pm != pt and any(pm in g and pt in g for g in SIDE_BY_SIDE):
-                bad.append(f"{mods[m]}:{line}: {m} imports {t}: {pm} and {pt} stand side by side")
+    bad = layers.layer_violations(layers.Graph(*graph))
     assert not bad, "\n".join(bad)
-
-
-def _room(mod: str) -> str | None:
-    hits = [r for r in SIM_ROOMS if mod == r or mod.startswith(r + ".")]
-    return max(hits, key=len) if hits else None
 
 
 def test_the_simulator_rooms_import_only_what_they_may(graph):
     mods, edges, _ = graph
     rooms = {r for m in mods if (r := _room(m))}
     assert rooms == set(SIM_ROOMS), rooms   # every room is walked (a rename would leave one empty)
-    bad = []
-    for m, targets in edges.items():
-        rm = _room(m)
-        for t, line in targets.items():
-            rt = _room(t)
-            if rm and rt and rt != rm and rt not in SIM_ROOMS[rm]:
-                bad.append(f"{mods[m]}:{line}: {m} ({rm}) imports {t} ({rt})")
+    bad = layers.room_violations(layers.Graph(*graph))
     assert not bad, "\n".join(bad)
 
 
-def test_the_room_rule_catches_a_sensor_that_reads_the_vehicle():
-    """The rule itself, on made-up edges: the sensor reading the truth, the path reading the car."""
-    assert _room("accelcal.sim.sensor.allan.nbk") == "accelcal.sim.sensor"
-    assert _room("accelcal.sim.pipeline") == "accelcal.sim"
-    assert "accelcal.sim.vehicle" not in SIM_ROOMS[_room("accelcal.sim.sensor.chain")]
-    assert "accelcal.sim.vehicle" not in SIM_ROOMS[_room("accelcal.sim.path.road")]
-    assert "accelcal.sim.path" in SIM_ROOMS[_room("accelcal.sim.vehicle.truth")]
+def _made_up(tmp_path, sources: dict[str, str]) -> layers.Graph:
+    """The graph of made-up modules (import name -> source text) written under ``tmp_path``."""
+    mods = {}
+    for name, text in sources.items():
+        mods[name] = tmp_path / f"{name}.py"
+        mods[name].write_text(text)
+    return layers.build_graph(mods)
+
+
+def test_the_room_rule_catches_a_sensor_that_reads_the_vehicle(tmp_path):
+    """The rule itself, on made-up modules: the sensor reading the truth and the path reading the car
+    are caught; the vehicle reading the road and the top floor joining the rooms are not."""
+    g = _made_up(tmp_path, {
+        "accelcal.sim.sensor.allan.nbk": "from accelcal.sim.vehicle.truth import kinematic\n",
+        "accelcal.sim.path.road": "def f():\n    import accelcal.sim.vehicle.car\n",
+        "accelcal.sim.vehicle.truth": "from accelcal.sim.path import road\nfrom accelcal.sim.seeds import spawn\n",
+        "accelcal.sim.vehicle.car": "",
+        "accelcal.sim.seeds": "",
+        "accelcal.sim.pipeline": "from accelcal.sim.sensor.allan import nbk\nfrom accelcal.sim.vehicle import car\n",
+    })
+    bad = layers.room_violations(g)
+    assert len(bad) == 2, bad
+    assert "accelcal.sim.sensor.allan.nbk (accelcal.sim.sensor) imports accelcal.sim.vehicle.truth" in bad[0]
+    assert "accelcal.sim.path.road (accelcal.sim.path) imports accelcal.sim.vehicle.car" in bad[1]
 
 
 def test_no_import_cycle(graph):
     """Tarjan's strongly connected components over module edges; any component of more
-    than one module (or a module importing itself) is a cycle."""
-    mods, edges, _ = graph
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on: set[str] = set()
-    cycles: list[list[str]] = []
-
-    def visit(v: str) -> None:
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        on.add(v)
-        for w in edges[v]:
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = []
-            while True:
-                w = stack.pop()
-                on.discard(w)
-                comp.append(w)
-                if w == v:
-                    break
-            if len(comp) > 1:
-                cycles.append(sorted(comp))
-
-    for v in sorted(edges):
-        if v not in index:
-            visit(v)
-    assert not cycles, cycles
+    than one module is a cycle."""
+    _, edges, _ = graph
+    found = layers.cycles(edges)
+    assert not found, found
 
 
-#: Third-party modules that layers 0-3 may import inside a function, each for a measured
-#: start-up cost that most commands need not pay (``python -c "import X"``, this machine):
-#: matplotlib 0.38 s (only with --plot), highway_env / gymnasium 0.98 s (only highway-env
-#: scenarios), ray (an optional extra). The CLI's commands import their implementation inside
-#: ``run()``: cli.py imports every command to build the parser, and ``accelcal --help`` stays
-#: at 0.18 s instead of paying torch (1.08 s), rerun (0.37 s) and the rest.
+#: Third-party modules that layers 0-2 may import inside a function, each for a start-up cost that
+#: most commands need not pay. Measured as CPU seconds (user + sys) of ``python -c "import X"``, median
+#: of 5, on the 2-core machine of 2026-12-25 while other jobs ran (its wall times were up to twice
+#: these, so a wall figure depends on the day; CPU seconds less): matplotlib 0.24 s (only with
+#: --plot), highway_env with gymnasium 0.9 s (only highway-env scenarios), ray (an optional extra).
+#: The CLI's commands import their implementation inside ``run()``: cli.py imports every command to
+#: build the parser, and ``accelcal --help`` (0.36 s, the interpreter included) does not pay torch
+#: (1.7 s), scipy.signal (1.0 s), rerun (0.5 s) and the rest.
 LAZY_ALLOWED = ("matplotlib", "highway_env", "gymnasium", "ray")
 #: (module, imported module) pairs of the package with a measured reason to stay inside a function.
 LAZY_EDGES: set[tuple[str, str]] = set()
-
-
-def _inner_imports(path: Path) -> list[tuple[int, str]]:
-    tree = ast.parse(path.read_text(), str(path))
-    top = {id(n) for n in tree.body}
-    for n in tree.body:  # module-level ``if TYPE_CHECKING:`` / ``try:`` blocks count as top level
-        if isinstance(n, (ast.If, ast.Try)):
-            top |= {id(c) for c in ast.walk(n)}
-    out = []
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.Import, ast.ImportFrom)) and id(node) not in top:
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or "."]
-            out += [(node.lineno, n if not getattr(node, "level", 0) else "." + n) for n in names]
-    return out
 
 
 def test_imports_sit_at_the_top_unless_their_cost_is_measured(graph):
@@ -231,13 +121,39 @@ def test_imports_sit_at_the_top_unless_their_cost_is_measured(graph):
 
 
 def test_the_checker_catches_an_upward_and_a_cyclic_import(tmp_path):
-    """The rules themselves, on a made-up graph: an arrow up and a two-module cycle."""
-    assert _layer("accelcal.sim.vehicle.truth") == (1, "accelcal.sim")
-    assert _layer("accelcal.commands.drive")[0] > _layer("accelcal.evaluate.stress.run")[0]
-    src = tmp_path / "m.py"
-    src.write_text("def f():\n    from accelcal.viewer import x\nfrom . import sibling\n")
-    got = _imports("accelcal.calib.m", src, {"accelcal.calib.sibling", "accelcal.viewer"})
-    assert ("accelcal.viewer", 2, "from") in got and ("accelcal.calib.sibling", 3, "from") in got
+    """The rules themselves, on made-up modules: the calibrator importing the viewer inside a function
+    (an arrow up), the simulator importing the calibrator (sideways), and two calibrator modules that
+    import each other (a cycle, one of them through a relative import) are each caught; a clean
+    arrow down is not."""
+    g = _made_up(tmp_path, {
+        "accelcal.calib.m": "def f():\n    from accelcal.viewer import x\nfrom . import sibling\n",
+        "accelcal.calib.sibling": "import accelcal.calib.m\nfrom accelcal.core.errors import BadInput\n",
+        "accelcal.sim.s": "from accelcal.calib.sibling import y\n",
+        "accelcal.viewer": "", "accelcal.core.errors": "",
+    })
+    assert g.edges["accelcal.calib.m"] == {"accelcal.viewer": 2, "accelcal.calib.sibling": 3}
+    bad = layers.layer_violations(g)
+    assert len(bad) == 2, bad
+    assert "accelcal.calib.m (layer 1) imports accelcal.viewer (layer 2)" in bad[0]
+    assert "accelcal.sim.s imports accelcal.calib.sibling: accelcal.sim and accelcal.calib stand side by side" in bad[1]
+    assert layers.cycles(g.edges) == [["accelcal.calib.m", "accelcal.calib.sibling"]]
+    del g.edges["accelcal.calib.sibling"]["accelcal.calib.m"]
+    assert layers.cycles(g.edges) == []
+
+
+def _readme_architecture(text: str) -> str:
+    """The first fenced block of the README's "## Architecture" section."""
+    m = re.search(r"^## Architecture\n(.*?)(?=^## |\Z)", text, re.S | re.M)
+    assert m, "README.md has no '## Architecture' section"
+    block = re.search(r"^```[^\n]*\n(.*?)^```", m.group(1), re.S | re.M)
+    assert block, "README.md's Architecture section has no code block"
+    return block.group(1)
+
+
+def test_the_readme_architecture_is_what_the_code_prints(graph):
+    """README's rooms and arrows are `python -m accelcal.core.layers` (`make architecture`), so they
+    cannot drift from the imports; after an import between rooms changes, paste the new printout."""
+    assert _readme_architecture(README.read_text()) == layers.architecture_text(layers.Graph(*graph))
 
 
 def test_the_viewer_receives_data(graph):
@@ -254,4 +170,58 @@ def test_the_viewer_receives_data(graph):
     bad = [f"{mods[m]}:{line}: {m} imports {t}" for m, targets in edges.items()
            if m == "accelcal.viewer" or m.startswith("accelcal.viewer.")
            for t, line in targets.items() if forbidden(t)]
+    assert not bad, "\n".join(bad)
+
+
+#: What the calibrator may not name (issue 35): the truth part of a drive's record (accelcal.core.record:
+#: the class, the list of truth metadata paths) and the metadata keys of the simulator's draws; calib/
+#: receives drives through accelcal.core.record.calib_view, which strips them.
+TRUTH_PART_NAMES = {"Truth", "TRUTH_META"}
+TRUTH_META_KEYS = {"realized", "true_radius", "radius_error", "tracking", "rectification", "synthetic",
+                   "turn_on_true", "start_c", "end_c"}
+
+
+def _truth_reads(path) -> list[str]:
+    """Each place in the module at ``path`` that reaches for a drive's truth part: an import of
+    TRUTH_PART_NAMES, ``<x>.record.truth`` / ``<record>.truth``, or a TRUTH_META_KEYS string used as a key
+    (a subscript, a ``.get``/``.pop``/``in`` argument)."""
+    tree = ast.parse(path.read_text(), str(path))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").endswith("core.record"):
+            out += [f"{path}:{node.lineno}: imports {a.name}" for a in node.names if a.name in TRUTH_PART_NAMES]
+        if isinstance(node, ast.Attribute) and node.attr in TRUTH_PART_NAMES:
+            out.append(f"{path}:{node.lineno}: reads .{node.attr}")
+        if isinstance(node, ast.Attribute) and node.attr == "truth" and (
+                (isinstance(node.value, ast.Attribute) and node.value.attr == "record")
+                or (isinstance(node.value, ast.Name) and "rec" in node.value.id)):
+            out.append(f"{path}:{node.lineno}: reads the record's truth part")
+        keys = []
+        if isinstance(node, ast.Subscript):
+            keys.append(node.slice)
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in ("get", "pop"):
+            keys += node.args[:1]
+        elif isinstance(node, ast.Compare) and any(isinstance(op, (ast.In, ast.NotIn)) for op in node.ops):
+            keys.append(node.left)
+        out += [f"{path}:{node.lineno}: metadata key {k.value!r}" for k in keys
+                if isinstance(k, ast.Constant) and k.value in TRUTH_META_KEYS]
+    return out
+
+
+def test_the_calibrator_cannot_reach_the_truth(graph, tmp_path):
+    """calib/ reads no truth part of a drive (issue 35; tests/test_truth_poisoning.py shows it on the
+    numbers): no import of the record's truth class, no ``record.truth``, no key of the simulator's draws.
+    The rule first catches one made-up module of each kind."""
+    bad_code = {"imp.py": "from accelcal.core.record import Truth\n",
+                "attr.py": "def f(d):\n    return d.record.truth.turn_on()\n",
+                "key.py": "def f(d):\n    return d.meta['sensor'].get('realized')\n",
+                "sub.py": "def f(d):\n    return d.meta['encoder']['true_radius']\n"}
+    for name, code in bad_code.items():
+        (tmp_path / name).write_text(code)
+        assert _truth_reads(tmp_path / name), name
+    (tmp_path / "ok.py").write_text("def f(d, columns):\n    return d.record.sensor.name, columns.truth\n")
+    assert not _truth_reads(tmp_path / "ok.py")
+    mods, *_ = graph
+    bad = [hit for m, p in mods.items() if m == "accelcal.calib" or m.startswith("accelcal.calib.")
+           for hit in _truth_reads(p)]
     assert not bad, "\n".join(bad)

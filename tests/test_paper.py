@@ -148,20 +148,33 @@ def test_plot_one_colour_per_method_in_every_panel(monkeypatch, tmp_path):
 
 @pytest.mark.slow
 def test_paper_ten_seed_table(capsys):
-    """The real table: 10 seeds, full 180 s drives (measured: ~1-2 min on 2 shared cores)."""
+    """The real table: 10 seeds, full 180 s drives (measured: ~1-2 min on 2 shared cores). Each figure of
+    the table is recomputed here from the ten seeds' own results, in seed order."""
     assert main(["paper", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     rows = {r["method"]: r for r in res["rows"]}
-    assert res["n_seeds"] == 10 and res["seeds"] == list(range(10))
-    for row in rows.values():
-        assert len(row["rmse_per_seed"]) == 10 and all(np.isfinite(row["rmse_per_seed"]))
+    assert res["n_seeds"] == 10 and res["seeds"] == list(range(10)) and res["unexcited_seeds"] == []
+    assert [s["seed"] for s in res["per_seed"]] == list(range(10))
+    assert [s["test_seed"] for s in res["per_seed"]] == [1000 + s for s in range(10)]
+    assert res["protocol"]["duration_s"] == pytest.approx(180.0, abs=0.1)
+    for m, row in rows.items():
+        per_seed = [s["methods"][m]["rmse"] for s in res["per_seed"]]
+        assert row["rmse_per_seed"] == per_seed and all(np.isfinite(per_seed)), m
+        assert row["rmse_mean"] == pytest.approx(np.mean(per_seed), rel=1e-12), m
+        assert row["rmse_std"] == pytest.approx(np.std(per_seed, ddof=1), rel=1e-9), m
+    # LM's win rates are the fraction of the ten seeds on which its test RMSE is the lower (a tie half)
+    for other in ("gn", "fir"):
+        lm, ot = rows["lm"]["rmse_per_seed"], rows[other]["rmse_per_seed"]
+        wins, ties = sum(a < b for a, b in zip(lm, ot)), sum(a == b for a, b in zip(lm, ot))
+        assert res[f"lm_wins_{other}"] == (wins + ties / 2) / 10, other
+        assert res[f"lm_vs_{other}"]["wins"] == wins and res[f"lm_vs_{other}"]["n"] == 10, other
+    lm_gn, lm_fir = res["lm_vs_gn"]["wins"], res["lm_vs_fir"]["wins"]
+    assert "Measured over 10 seed(s)" in res["verdict"]
+    assert f"LM lower on {lm_gn}/10 seeds" in res["verdict"] and f"LM lower than fir on {lm_fir}/10" in res["verdict"]
     # what does not hang on one setting: LM and the closed forms reduce the raw error by > 90 %, GD
-    # runs to the epoch cap far above LM, and the verdict names the result whatever it is
+    # runs to the epoch cap far above LM
     assert rows["lm"]["reduction_pct_mean"] > 90 and rows["fir"]["reduction_pct_mean"] > 90
     assert rows["gd"]["rmse_mean"] > 2 * rows["lm"]["rmse_mean"]
-    assert res["lm_wins_gn"] is not None and res["lm_wins_fir"] is not None
-    assert "10 seed(s)" in res["verdict"]
-
 
 
 def test_paper_on_two_workers_is_the_serial_table(capsys, same_numbers):

@@ -16,21 +16,44 @@ def results():
     return runpy.run_path(str(ROOT / "benchmarks" / "results.py"))
 
 
+def _stored():
+    return (ROOT / "benchmarks" / "RESULTS.md.in").read_text(), json.loads((ROOT / "benchmarks" / "results.json").read_text())
+
+
+def _hand_edited(doc: str, results) -> list[str]:
+    """The lines of ``doc`` that are not the rendering of the template with the stored values (what a
+    hand edit leaves), each as ``line N: 'found' != 'rendered'``; the document's one check."""
+    template, values = _stored()
+    want = results["render"](template, values).splitlines()
+    got = doc.splitlines()
+    bad = [f"line {i + 1}: {g!r} != {w!r}" for i, (g, w) in enumerate(zip(got, want)) if g != w]
+    return bad + ([f"{len(got)} lines, the rendering has {len(want)}"] if len(got) != len(want) else [])
+
+
 def test_the_document_is_its_template_filled_with_the_measured_values(results):
-    template = (ROOT / "benchmarks" / "RESULTS.md.in").read_text()
-    values = json.loads((ROOT / "benchmarks" / "results.json").read_text())
+    template, values = _stored()
     keys = [k for k, _ in results["placeholders"](template)]
     assert len(keys) > 60
     assert set(keys) == set(values), set(keys) ^ set(values)    # nothing stored that the text does not show
-    assert (ROOT / "RESULTS.md").read_text() == results["render"](template, values)
+    assert _hand_edited((ROOT / "RESULTS.md").read_text(), results) == []
 
 
 def test_a_hand_edited_figure_is_caught(results):
-    template = "LM {{paper/x|.4f}} and {{demo/results[trainer=lm,axis=x]/rmse|.3f}}\n"
-    values = {"paper/x": 0.03114, "demo/results[trainer=lm,axis=x]/rmse": 0.0115}
-    doc = results["render"](template, values)
-    assert doc.endswith("LM 0.0311 and 0.011\n")
-    assert doc.replace("0.0311", "0.0300") != results["render"](template, values)
+    """One digit of one figure of the committed RESULTS.md changed by hand: the document's check names
+    that line, and only it."""
+    template, values = _stored()
+    doc = (ROOT / "RESULTS.md").read_text()
+    for m in results["PLACEHOLDER"].finditer(template):       # the first figure that ends in a digit
+        prefix = results["render"](template[:m.end()], values)    # the document up to that figure's end
+        if prefix[-1].isdigit():
+            break
+    assert doc.startswith(prefix)
+    at = len(prefix) - 1
+    edited = doc[:at] + str((int(doc[at]) + 1) % 10) + doc[at + 1:]
+    line = prefix.count("\n") + 1
+    got = _hand_edited(edited, results)
+    assert len(got) == 1 and got[0].startswith(f"line {line}: "), got
+    assert _hand_edited(doc, results) == []
 
 
 def test_paths_pick_list_elements_by_their_keys(results):

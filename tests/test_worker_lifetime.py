@@ -1,6 +1,6 @@
-"""A killed sweep leaves no workers behind (issue 23): ``kill -9`` and ``kill -TERM`` of `accelcal stress`,
-every process under it found by PID (the pool's workers, the fork server they are forked from, the resource
-tracker), gone within 5 s."""
+"""A killed campaign leaves no workers behind (issue 23): ``kill -9`` and ``kill -TERM`` of `accelcal stress`,
+and ``kill -9`` of `accelcal ladder` (on the same pool since issue 35), every process under it found by PID (the
+pool's workers, the fork server they are forked from, the resource tracker), gone within 5 s."""
 from __future__ import annotations
 
 import os
@@ -46,14 +46,25 @@ def _alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"     # a zombie has exited (its parent reaps it)
 
 
+#: a campaign that runs long enough on 2 workers to be killed mid-way: (command, its spec file's text)
+CAMPAIGNS = {
+    "stress": ("stress", 'name = "long"\nscenarios = ["brake", "slalom"]\nsensors = ["consumer"]\nseeds = 8\n'
+                         'trainers = ["lm"]\ntruth = "kinematic"\nduration = 30.0\naxes = ["x"]\n'),
+    "ladder": ("ladder", 'kind = "ladder"\nname = "long"\nsensor = "adxl355"\nvary = "scale.quadratic_pct_fs"\n'
+                         'rungs = [0.0, 4.0]\ntrain = ["slalom", "accel-brake"]\ntest = "slalom"\nseeds = 6\n'
+                         'hidden = 3\naxes = "y"\nduration = 30.0\n'),
+}
+
+
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the workers through /proc")
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
-def test_workers_die_with_a_killed_sweep(tmp_path, sig):
+@pytest.mark.parametrize("campaign,sig", [("stress", signal.SIGKILL), ("stress", signal.SIGTERM),
+                                          ("ladder", signal.SIGKILL)])
+def test_workers_die_with_a_killed_sweep(tmp_path, campaign, sig):
+    command, text = CAMPAIGNS[campaign]
     spec = tmp_path / "long.toml"
-    spec.write_text('name = "long"\nscenarios = ["brake", "slalom"]\nsensors = ["consumer"]\nseeds = 8\n'
-                    'trainers = ["lm"]\ntruth = "kinematic"\nduration = 30.0\naxes = ["x"]\n')
+    spec.write_text(text)
     env = {**os.environ, "ACCELCAL_CACHE": str(tmp_path / "cache")}
-    proc = subprocess.Popen([sys.executable, "-m", "accelcal.cli", "stress", str(spec), "--out", str(tmp_path / "o"),
+    proc = subprocess.Popen([sys.executable, "-m", "accelcal.cli", command, str(spec), "--out", str(tmp_path / "o"),
                              "--workers", "2", "--quiet"], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

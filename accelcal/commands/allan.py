@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from accelcal.commands.sensors import parse_overrides
 from accelcal.core.errors import BadInput
+from accelcal.core.units import G0
 
 HELP = "Allan deviation of a simulated unit at rest (against theory) or of your static recording"
 DESCRIPTION = (
@@ -129,7 +130,7 @@ def run(args):
 
 
 def _ug(v, width: int = 10) -> str:
-    return f"{v * 1e6 / 9.80665:{width}.3f}" if v is not None else f"{'-':>{width}}"
+    return f"{v * 1e6 / G0:{width}.3f}" if v is not None else f"{'-':>{width}}"
 
 
 #: the gyro table's units: N mdps/rtHz, B deg/h, K mdps/rts (from rad/s)

@@ -8,6 +8,8 @@ import numpy as np
 
 from accelcal.core.atomic import atomic_path
 from accelcal.core.outputs import Output, check_outputs
+from accelcal.core.record import calib_view
+from accelcal.core.units import G0
 
 from accelcal.calib.online import METHODS as ONLINE_METHODS
 from accelcal.calib.online import check_method
@@ -37,7 +39,7 @@ def add_arguments(p):
                         "`accelcal calibrate --help`); writes bias_est_<axis> and bias_est_<axis>_std. Needs a "
                         "model calibrated with the turn-on prior (--turn-on-sigma)")
     p.add_argument("--gravity", default="auto", metavar="auto|G",
-                   help="local g in m/s^2 for --online (auto: the drive's metadata, else 9.80665)")
+                   help="local g in m/s^2 for --online (auto: the drive's metadata, else the standard g_n = " f"{G0})")
 
 
 def run(args):
@@ -55,12 +57,16 @@ def run(args):
     check_method(args.online)
     drive = load_drive(args.data, args.map)
     gravity = parse_gravity(args.gravity, [drive])
+    # the calibrator sees the drive without its truth (accelcal.core.record.calib_view) but for what the
+    # model's features read by design (``full+gyro`` on a part without a gyro: w_true_*); the truth is
+    # this command's, for the scores below
+    view = calib_view(drive, keep=tuple(model.spec.required_columns(drive)))
     # checks columns, the sample rate and the online state: nothing is written before
-    cols = apply(model, drive, online=args.online, gravity=gravity)
-    env = model.envelope(drive)
+    cols = apply(model, view, online=args.online, gravity=gravity)
+    env = model.envelope(view)
     # rows the model cannot calibrate (delayed inputs across a gap in t, a raw axis at its rail) are
     # left out of the written file, with every column of theirs, and counted
-    ok = usable_for(drive, model.spec, model.axes)
+    ok = usable_for(view, model.spec, model.axes)
     if ok is not None:
         drive = type(drive)({k: np.asarray(v)[ok] for k, v in drive.columns.items()}, drive.meta, drive.path)
         cols = {k: np.asarray(v)[ok] for k, v in cols.items()}

@@ -11,6 +11,7 @@ from accelcal.calib.signals import STANDARD_GRAVITY
 from accelcal.calib.protocol import parse_axes
 from accelcal.calib.registry import TRAINERS, parse_trainers, titles
 from accelcal.core.errors import BadInput
+from accelcal.core.units import G0
 from accelcal.core.vocab import REFERENCES, TIMINGS
 
 #: trainlm's parameters (MATLAB ``net.trainParam``) as flags, with their help; the defaults shown are
@@ -116,7 +117,7 @@ def add_arguments(p):
                         "model's output; needs the turn-on prior (--turn-on-sigma)")
     p.add_argument("--gravity", default="auto", metavar="auto|G",
                    help="local g in m/s^2 for the online estimators' |f| = g: auto (default) reads the simulated "
-                        "world's from the drive metadata, else the standard 9.80665")
+                        "world's from the drive metadata, else the standard g_n = " f"{G0}")
     p.add_argument("--encoder-ends", type=float, default=None, metavar="S",
                    help="with --reference encoder: seconds at each end of every training drive left out of "
                         "training (default 1: the encoder's smoothing derivative is off there; 0 keeps them)")
@@ -205,7 +206,7 @@ def _knob(flag: str) -> str:
 
 
 def run(args):
-    # the drives and the flags are checked before the calibrator's imports (torch 2.1 s, scipy.signal 1.2 s),
+    # the drives and the flags are checked before the calibrator's imports (torch 1.7 s, scipy.signal 1.0 s of CPU),
     # which neither `accelcal --help` nor a bad flag should wait for
     from accelcal.core.drive import load_drives
     from accelcal.core.outputs import Output, check_outputs
@@ -226,18 +227,19 @@ def run(args):
     from accelcal.calib.api import calibrate
     from accelcal.calib.plots import plot_regression
     from accelcal.evaluate.datasheet import drive_turn_on_sigma
-    from accelcal.evaluate.oracle import oracle_floor
+    from accelcal.evaluate.oracle import add_true_turn_on, oracle_floor
     from accelcal.evaluate.repeat import aggregate
     gravity = parse_gravity(args.gravity, [*train, *(test or [])])
     if turn_on == "auto":
         # the datasheet figure the drives name; a recording names none and keeps the estimate
         turn_on = drive_turn_on_sigma([*train, *(test or [])], parse_axes(args.axes))
-    reports = [calibrate(train, trainers=args.trainer, reference=args.reference, features=args.features,
+    # the true turn-on beside the fitted offsets is the evaluation layer's (the calibrator never reads it)
+    reports = [add_true_turn_on(calibrate(train, trainers=args.trainer, reference=args.reference, features=args.features,
                          axes=args.axes, test=test, seed=s, device=args.device, hidden=hidden, options=options,
                          floor=oracle_floor, timing=args.timing, allow_other_unit=args.allow_other_unit,
                          turn_on_sigma=turn_on, online=args.online, gravity=gravity,
                          drive_offsets=not args.no_drive_offsets, allow_same_drive=args.allow_same_drive,
-                         encoder_ends_s=args.encoder_ends, level=args.level)
+                         encoder_ends_s=args.encoder_ends, level=args.level), train)
                for s in seeds]
     report = reports[0]   # the first seed's: its model is saved, plotted and recorded
     summary = aggregate(reports, [{"seed": s} for s in seeds])
@@ -253,7 +255,7 @@ def run(args):
         out["regression"] = plot_regression(report, args.plot_regression)
         out["plot_regression"] = str(args.plot_regression)
     if args.rerun:
-        # rerun costs 0.37 s to import; only --rerun needs it
+        # rerun costs 0.5 s of CPU to import; only --rerun needs it
         from accelcal.viewer import save_drive_recording, split_spans
 
         shown = (test or train)[0]
@@ -271,7 +273,7 @@ def offsets_table(offsets: dict | None) -> str | None:
     if not offsets:
         return None
     name, fit = next(iter(offsets.items()))
-    mg = 1e3 / 9.80665
+    mg = 1e3 / G0
     lines = [f"per-drive offsets ({name}; turn-on less the mean over the {len(fit['rows'])} power-ups, mg):"]
     true = fit.get("turn_on_true")
     for d, drive in enumerate(fit["drives"]):

@@ -87,8 +87,8 @@ def run(args):
     load_spec(args.sensor, overrides)       # the unit and the scenario named right before the simulator's imports
     from accelcal.sim.path import scenario, scenario_spec
 
-    if args.trajectory is None:
-        scenario.load_scenario(args.scenario)
+    # a built-in manoeuvre no file names is a scenario too (`accelcal scenarios` lists it): None here
+    spec = scenario.check_scenario(args.scenario) if args.trajectory is None else None
     from accelcal.sim import pipeline, trajectory
 
     log(f"drive: {args.scenario or args.trajectory} truth={args.truth} sensor={args.sensor} seed={args.seed}")
@@ -102,7 +102,10 @@ def run(args):
         drive = trajectory.generate_drive(args.trajectory, args.map, **common)
     elif args.driver is not None:
         style = scenario_spec.check_style(args.driver)
-        spec = scenario_spec.with_style(scenario.load_scenario(args.scenario), style)
+        if spec is None:
+            raise BadInput(f"applies to highway-env scenarios; {args.scenario!r} is a built-in manoeuvre",
+                           field="--driver")
+        spec = scenario_spec.with_style(spec, style)
         ref = scenario.reference_path(spec, seed=args.seed, duration=args.duration)
         drive = pipeline.generate_drive(ref, **common)
     else:

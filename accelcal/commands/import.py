@@ -4,6 +4,7 @@ from pathlib import Path
 import numpy as np
 
 from accelcal.core.drive import import_table
+from accelcal.core.record import thaw
 from accelcal.core.errors import BadInput, did_you_mean
 
 HELP = "import your own recording (CSV/Parquet, column mapping by flags) as a drive file"
@@ -80,9 +81,9 @@ def _derive_a_enc(drive, params: dict, source: str):
                        f"{med:.6g} s); --encoder needs uniform sampling (at most {100 * MAX_DT_JITTER:g} %)",
                        source=source, field="column t")
     spec = EncoderSpec(**params).validate()
-    drive.columns["a_enc"] = acceleration(counts, 1.0 / med, spec)
-    drive.meta["encoder"] = {**spec.to_dict(), "derived_by": "accelcal import --encoder"}
-    return drive
+    return type(drive)({**drive.columns, "a_enc": acceleration(counts, 1.0 / med, spec)},
+                       {**drive.meta, "encoder": {**spec.to_dict(), "derived_by": "accelcal import --encoder"}},
+                       drive.path)
 
 
 def run(args):
@@ -104,10 +105,12 @@ def run(args):
         log("accelcal import: enc_counts imported but no a_enc: pass --encoder radius=R,ppr=N to derive it "
             "(calibrate --reference encoder trains on a_enc)")
     drive.save(out)
+    rec = drive.record
     return {"out": str(out), "rows": drive.n, "duration_s": drive.duration,
-            "columns": sorted(drive.columns), "encoder": drive.meta.get("encoder"),
+            "columns": sorted(drive.columns), "encoder": None if rec.encoder is None else thaw(rec.encoder),
             "findings": findings.to_dict(), "findings_text": findings.lines(str(args.file)),
-            "resampled": drive.meta.get("resampled"), "odr_hz": drive.meta.get("odr_hz")}
+            "resampled": None if rec.provenance.resampled is None else thaw(rec.provenance.resampled),
+            "odr_hz": rec.odr_hz}
 
 
 def _check_time_and_channels(drive, args):

@@ -2,34 +2,17 @@
 from __future__ import annotations
 
 import json
-import math
 import tomllib
 
 from accelcal.core.errors import BadInput
+from accelcal.core.units import G0, UNITS
 
 HELP = "list sensor presets or show one in full"
 DESCRIPTION = ("List the accelerometer presets in sim/sensor/presets/ (ideal, consumer, automotive, tactical, paper, adxl355, iim42652) with the datasheet behind each (every figure's source is a comment in its file), "
                "or print one spec in full with --show NAME (a preset name or a path to a .toml file). "
                "--set KEY=VALUE applies dotted-key overrides (e.g. noise.density_ug=300) and validates them. "
-               "--si prints the spec in SI units (m/s^2, rad, 1/K, ...; 1 g = 9.80665 m/s^2), as MATLAB's "
+               "--si prints the spec in SI units (m/s^2, rad, 1/K, ...; 1 g = g_n, standard gravity), as MATLAB's "
                "accelparams takes it, each value with its unit and the preset's own value beside it.")
-#: preset unit -> (SI unit, factor to SI); g0 = 9.80665 m/s^2 (accelcal.sim.sensor.spec.G0, ISO 80000-3).
-#: Units not listed (Hz, s, 1, degC) are SI already or kept (temperature in degC, as accelparams).
-G0 = 9.80665
-SI_UNITS = {
-    "g": ("m/s^2", G0), "mg": ("m/s^2", 1e-3 * G0), "ug": ("m/s^2", 1e-6 * G0),
-    "ug/rtHz": ("m/s^2/rtHz", 1e-6 * G0), "ug/rts": ("m/s^2/rts", 1e-6 * G0),
-    "ppm": ("1", 1e-6), "%": ("1", 1e-2), "deg": ("rad", math.pi / 180.0),
-    "mg/K": ("m/s^2/K", 1e-3 * G0), "ppm/K": ("1/K", 1e-6), "g^2/Hz": ("(m/s^2)^2/Hz", G0 ** 2),
-    "rpm": ("Hz", 1.0 / 60.0),
-    "mg/K^2": ("m/s^2/K^2", 1e-3 * G0), "ppm/K^2": ("1/K^2", 1e-6),
-    # g^2 cross-coupling and vibration rectification: a shift per squared input, 1/(m/s^2) in SI
-    "ug/g^2": ("1/(m/s^2)", 1e-6 / G0),
-    # the gyroscope's rates (sim/sensor/spec.py [gyro]); SI: rad/s
-    "dps": ("rad/s", math.pi / 180.0), "mdps": ("rad/s", math.pi / 180e3), "deg/h": ("rad/s", math.pi / 180.0 / 3600.0),
-    "mdps/rtHz": ("rad/s/rtHz", math.pi / 180e3), "mdps/rts": ("rad/s/rts", math.pi / 180e3),
-    "dps/K": ("rad/s/K", math.pi / 180.0), "dps/g": ("rad/s/(m/s^2)", math.pi / 180.0 / G0),
-}
 #: key suffixes that name the preset's unit, dropped from the SI key (density_ug -> density)
 UNIT_SUFFIXES = ("_ug_per_g2", "_mg_per_k2", "_ppm_per_k2", "_ug_rts", "_mg_per_k", "_ppm_per_k", "_pct_fs", "_pct", "_ug", "_mg", "_ppm", "_deg", "_g2_hz",
                  "_rpm", "_g", "_c", "_mdps_rts", "_dps_per_k", "_dps_per_g", "_mdps", "_dps", "_dph")
@@ -103,10 +86,12 @@ def to_si(spec: dict, schema: dict) -> dict:
         rows = {}
         for key, v in table.items():
             unit = (schema.get(sec, {}).get(key) or {}).get("unit", "1")
-            si_unit, f = SI_UNITS.get(unit, (unit, 1.0))
+            # the one table (accelcal.core.units): every unit a key carries is in it (tests/test_units.py)
+            si_unit, f = UNITS[unit].si, UNITS[unit].factor
+            renamed = si_unit != unit          # the key's unit suffix no longer says its unit
             if key.endswith("_pct_fs"):
                 si_unit = "1 (of full scale)"
-            rows[_si_key(key) if unit in SI_UNITS else key] = {
+            rows[_si_key(key) if renamed else key] = {
                 "value": _scale(v, f), "unit": si_unit,
                 "preset": f"{json.dumps(v)} {unit if unit != '1' else ''}".strip()}
         out[sec] = rows
@@ -134,7 +119,7 @@ def render(result) -> str:
         return "\n".join(lines)
     lines = [f"# {result['name']} ({result['source']})"]
     if "si" in result:
-        lines[0] += ", SI units (1 g = 9.80665 m/s^2)"
+        lines[0] += f", SI units (1 g = {G0:g} m/s^2)"
         for sec, rows in result["si"].items():
             lines.append(f"\n[{sec}]")
             w = max((len(k) for k in rows), default=1)

@@ -74,7 +74,7 @@ def preset_values(cells: list) -> dict[str, dict[str, float]]:
 
 
 def run(args) -> dict:
-    # pyarrow (0.2 s) here, not for `accelcal --help`; rerun (1.0 s) after the flags and files are checked
+    # pyarrow (0.15 s CPU) here, not for `accelcal --help`; rerun (0.5 s CPU) after the flags and files are checked
     from accelcal.core.drive import POSE_COLUMNS, Drive
     from accelcal.core.progress import log
 

@@ -16,7 +16,9 @@ Two sources share the format:
   only ``t`` and the raw accelerometer are required, references are optional.
 
 Loading validates once at the boundary (schema version, required columns,
-monotonic time, finite values); everything past :meth:`Drive.load` trusts it.
+monotonic time, finite values, the metadata's typed keys); everything past :meth:`Drive.load` trusts it.
+:attr:`Drive.record` is the metadata as typed, read-only dataclasses (:mod:`accelcal.core.record`:
+provenance, sensor spec, seeds, references, and the truth part only the evaluation layer reads).
 """
 from __future__ import annotations
 
@@ -31,8 +33,10 @@ import pyarrow as pa
 import pyarrow.csv as pcsv
 import pyarrow.parquet as pq
 
+from accelcal.core import record as _record
 from accelcal.core.atomic import atomic_path
 from accelcal.core.errors import BadInput, did_you_mean, require_file
+from accelcal.core.record import DriveRecord
 from accelcal.core.version import __version__
 
 SCHEMA_VERSION = 1
@@ -89,6 +93,23 @@ class Drive:
     columns: dict[str, np.ndarray]
     meta: dict = field(default_factory=dict)
     path: Path | None = None
+    #: the typed record of ``meta`` (:mod:`accelcal.core.record`), built on first use or by validate()
+    _cached_record: DriveRecord | None = field(default=None, init=False, repr=False, compare=False)
+
+    @property
+    def record(self) -> DriveRecord:
+        """The metadata as a typed, read-only record (:func:`accelcal.core.record.build`), built once:
+        a drive whose ``meta`` is edited in place afterwards must be rebuilt (``Drive(columns, meta)``)."""
+        if self._cached_record is None:
+            self._cached_record = _record.build(self.meta, self.columns, str(self.path or "drive"))
+        return self._cached_record
+
+    def __getstate__(self):
+        # the record is rebuilt from ``meta`` on first use (a view's meta carries its mark, so it stays a
+        # view); its read-only mappings do not pickle, and pool workers receive drives by pickle
+        state = dict(self.__dict__)
+        state["_cached_record"] = None
+        return state
 
     # -- access ------------------------------------------------------------
     def __getitem__(self, name: str) -> np.ndarray:
@@ -122,7 +143,9 @@ class Drive:
         return np.stack([self[f"{prefix}_{a}"] for a in "xyz"], axis=1)
 
     def slice(self, start: int, stop: int) -> "Drive":
-        return Drive({k: v[start:stop] for k, v in self.columns.items()}, dict(self.meta), self.path)
+        out = Drive({k: v[start:stop] for k, v in self.columns.items()}, dict(self.meta), self.path)
+        out._cached_record = self._cached_record      # the same metadata and column names
+        return out
 
     # -- validation --------------------------------------------------------
     def validate(self, source_name: str | None = None) -> "Drive":
@@ -162,6 +185,7 @@ class Drive:
             i = int(np.argmax(dt <= 0))
             raise BadInput(f"column 't' is not strictly increasing at row {i + 1} ({t[i]!r} -> {t[i + 1]!r})",
                            source=where)
+        self._cached_record = _record.build(meta, self.columns, where)   # the metadata's keys, checked once here
         return self
 
     # -- I/O -----------------------------------------------------------------
@@ -182,7 +206,7 @@ class Drive:
         table = pa.table(cols).replace_schema_metadata({META_KEY: meta_json.encode()})
         with atomic_path(path) as tmp:
             pq.write_table(table, tmp, compression="zstd")
-        self.meta, self.path = meta, path
+        self.meta, self.path, self._cached_record = meta, path, None
         return path
 
     @staticmethod

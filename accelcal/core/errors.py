@@ -22,9 +22,13 @@ class BadInput(ValueError):
         super().__init__(f"{prefix}: {message}" if prefix else message)
 
 
-def did_you_mean(name: str, known) -> str:
-    """`` (did you mean 'x'?)`` for the closest of ``known`` to a mistyped ``name``, else ``""``."""
-    hint = difflib.get_close_matches(str(name), [str(k) for k in known], n=1, cutoff=0.6)
+def did_you_mean(name: str, known, given: str | None = None) -> str:
+    """`` (did you mean 'x'?)`` for the closest of ``known`` to a mistyped ``name``, else ``""``; never
+    what the user typed (``given``, default ``name``; a caller that normalizes ``name`` first, e.g. to upper
+    case, passes the original): a name that is known but not accepted where it was given needs another
+    message."""
+    typed = str(name if given is None else given)
+    hint = difflib.get_close_matches(str(name), [str(k) for k in known if str(k) != typed], n=1, cutoff=0.6)
     return f" (did you mean {hint[0]!r}?)" if hint else ""
 
 

@@ -31,13 +31,15 @@ def turn_on_sigma(sensor: str, axes: Sequence[str], overrides: dict | None = Non
 
 def drive_turn_on_sigma(drives: Sequence, axes: Sequence[str]) -> list[float] | None:
     """The turn-on repeatability (1 sigma, m/s^2, per axis) of the part the drives were recorded
-    with, read from the datasheet figures their metadata names (``meta["sensor"]["spec"]["bias"]``:
-    ``turn_on_mg`` of the preset the unit was drawn from); None when a drive does not say (a
+    with, read from the datasheet figures their record names (its spec's ``bias`` table,
+    ``meta["sensor"]["spec"]["bias"]``: ``turn_on_mg`` of the preset the unit was drawn from); None
+    when a drive does not say (a
     recording: give ``--turn-on-sigma``), the drives name different figures, or the bias term is off."""
     found = set()
     for d in drives:
-        bias = (((getattr(d, "meta", None) or {}).get("sensor") or {}).get("spec") or {}).get("bias")
-        if not isinstance(bias, dict) or not bias.get("enabled", True) or "turn_on_mg" not in bias:
+        sensor = d.record.sensor          # the spec (datasheet) part of the record, never its truth
+        bias = None if sensor is None else sensor.section("bias")
+        if bias is None or not bias.get("enabled", True) or "turn_on_mg" not in bias:
             return None
         mg = np.broadcast_to(np.asarray(bias["turn_on_mg"], dtype=np.float64), (3,))
         found.add(tuple(float(v) for v in mg))

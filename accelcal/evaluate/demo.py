@@ -44,8 +44,8 @@ from accelcal.core.progress import log
 from accelcal.evaluate.datasheet import turn_on_sigma
 from accelcal.evaluate.demo_config import AUTO_WORKERS, DemoConfig
 from accelcal.evaluate.oracle import oracle_floor
+from accelcal.evaluate.pool import WorkerPool
 from accelcal.evaluate.repeat import RepeatReport, aggregate
-from accelcal.evaluate.stress.run import LocalPool
 from accelcal.sim.pipeline import drive_is_cheap, generate_drive
 
 
@@ -80,7 +80,8 @@ def _calibrate(cfg: DemoConfig, train: list, test: Drive, seeds: dict, turn_on) 
 
 
 def _drive_task(task) -> Drive:
-    """A worker's drive (module-level: the pool pickles it by name); the cache is the default folder (the sweep's environment, passed to each worker)."""
+    """A worker's drive (module-level: the pool pickles it by name); the cache is the default folder (this
+    process's environment, passed to each worker)."""
     cfg, scenario, seeds = task
     return _drive(cfg, scenario, seeds, Cache())
 
@@ -113,14 +114,14 @@ def _run_pool(cfg: DemoConfig, turn_on, timings: dict) -> list[tuple[list, Drive
     those of :func:`_run_serial`. ``timings``: ``drive_s`` the wall time until the last drive was in,
     ``calibrate_s`` the rest."""
     t0 = time.perf_counter()
-    pool = LocalPool(cfg.workers)
+    pool = WorkerPool(cfg.workers, preload=(__name__,))
     try:
         drives, fits, waiting = {}, {}, {}
         for r in range(cfg.repeats):
             seeds = cfg.seeds(r)
             _announce(cfg, r, seeds)
             for j, s in enumerate((*cfg.train, cfg.test)):
-                waiting[pool.pool.submit(_drive_task, (cfg, s, seeds))] = ("drive", r, j)
+                waiting[pool.submit(_drive_task, (cfg, s, seeds))] = ("drive", r, j)
         n_drives = len(cfg.train) + 1
         while waiting:
             done, _ = cf.wait(waiting, return_when=cf.FIRST_COMPLETED)
@@ -134,7 +135,7 @@ def _run_pool(cfg: DemoConfig, turn_on, timings: dict) -> list[tuple[list, Drive
                     if len(drives) == cfg.repeats * n_drives:
                         timings["drive_s"] = time.perf_counter() - t0
                     train = [drives[r, i] for i in range(n_drives - 1)]
-                    waiting[pool.pool.submit(_calibrate_task, (cfg, train, drives[r, n_drives - 1], cfg.seeds(r),
+                    waiting[pool.submit(_calibrate_task, (cfg, train, drives[r, n_drives - 1], cfg.seeds(r),
                                                                turn_on))] = ("fit", r, 0)
     except cf.process.BrokenProcessPool:
         raise RuntimeError("a demo worker process died (out of memory? a crash in native code?); rerun with "

@@ -45,7 +45,7 @@ class DemoConfig:
     #: the online protocol beside the offline one (accelcal.calib.online): the same models, each test
     #: output corrected by a causal estimate of the new power-up's offset; "none" shows offline only
     online: str = "standstill"
-    #: processes that make the drives and fit the repeats side by side (the sweeps' pool, one BLAS
+    #: processes that make the drives and fit the repeats side by side (accelcal.evaluate.pool, one BLAS
     #: thread each); 1: everything in this process, one after another (the reference the tests compare with);
     #: None: :data:`AUTO_WORKERS` when a drive has to be simulated, else 1 (a pool's start-up costs more than it
     #: saves on cached drives: 14 s against 13 s, `make demo` on a fresh clone)

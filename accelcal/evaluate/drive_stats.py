@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -134,9 +134,8 @@ def roughness_stats(drive: Drive) -> dict | None:
     """The road's roughness from ``meta["surface"]["stats"]`` (the road model's own summary: ISO
     8608:2016 class, ``gd_n0`` m^3, profile RMS per wheel track m, ...): the scalar entries of
     :data:`ROUGHNESS_KEYS` present; None without them."""
-    surf = drive.meta.get("surface")
-    st = surf.get("stats") if isinstance(surf, dict) else None
-    if not isinstance(st, dict):
+    st = drive.record.surface_stats
+    if st is None:
         return None
     out = {k: st[k] for k in ROUGHNESS_KEYS
            if k in st and (isinstance(st[k], str) or (isinstance(st[k], (int, float)) and not isinstance(st[k], bool)))}
@@ -155,10 +154,13 @@ def excitation(drive: Drive) -> dict:
                    "above": _above(drive[f"a_kin_{a}"], dt) if f"a_kin_{a}" in drive else None}
     enc = (error_summary(drive["a_enc"], drive["a_kin_x"], drive.t)
            if "a_enc" in drive and "a_kin_x" in drive else None)
-    em = drive.meta.get("encoder") if isinstance(drive.meta.get("encoder"), dict) else {}
-    if enc is not None and "radius_error" in em:
-        # the radius the encoder assumes over the tyre's true rolling radius, less 1: its distance scale error
-        enc = {**enc, "radius_error": em["radius_error"], "radius_spread": em.get("radius_spread")}
+    rec = drive.record
+    drawn = {} if rec.truth is None else rec.truth.meta
+    if enc is not None and "encoder.radius_error" in drawn:
+        # the radius the encoder assumes over the tyre's true rolling radius, less 1: its distance scale
+        # error (the simulator's draw, in the record's truth part; the spread is the encoder's setting)
+        enc = {**enc, "radius_error": drawn["encoder.radius_error"],
+               "radius_spread": (rec.encoder or {}).get("radius_spread")}
     above = "a_kin" if any(v["above"] for v in axes.values()) else None
     return {"truth_source": truth, "above_source": above, "axes": axes, "encoder": enc,
             "slip": slip_stats(drive, dt), "grade": grade_stats(drive), "roughness": roughness_stats(drive),
@@ -172,10 +174,10 @@ def attitude_stats(drive: Drive) -> dict | None:
     cols = [*(f"f_true_{a}" for a in AXES), *(f"a_kin_{a}" for a in AXES), "qw", "qx", "qy", "qz"]
     if not all(c in drive for c in cols):
         return None
-    g = drive.meta.get("vehicle", {}).get("gravity") if isinstance(drive.meta.get("vehicle"), dict) else None
+    g = drive.record.gravity
     return attitude_summary(drive.stack("f_true"), drive.stack("a_kin"),
                             np.column_stack([drive[c] for c in ("qw", "qx", "qy", "qz")]),
-                            float(g) if isinstance(g, (int, float)) else GRAVITY)
+                            GRAVITY if g is None else g)
 
 
 def drive_stats(drive: Drive) -> dict:
@@ -186,9 +188,10 @@ def drive_stats(drive: Drive) -> dict:
         ax, ay, src = drive["a_kin_x"], drive["a_kin_y"], "a_kin"
     else:
         ax, ay, src = drive["a_raw_x"], drive["a_raw_y"], "a_raw"
-    out = {"path": str(drive.path) if drive.path else None, "scenario": drive.meta.get("scenario"),
-           "seed": drive.meta.get("seed"), "truth_mode": drive.meta.get("truth_mode"),
-           "source": drive.meta.get("source"), "samples": drive.n, "rate_hz": drive.rate_hz,
+    prov = drive.record.provenance
+    out = {"path": str(drive.path) if drive.path else None, "scenario": prov.scenario,
+           "seed": drive.record.seeds.seed, "truth_mode": prov.truth_mode,
+           "source": prov.source, "samples": drive.n, "rate_hz": drive.rate_hz,
            "duration_s": drive.duration, "accel_source": src}
     if "v" in drive:
         v = drive["v"]
@@ -207,10 +210,9 @@ def drive_stats(drive: Drive) -> dict:
     corner = np.abs(ay) > CORNERING
     out["cornering_fraction"] = float(corner.mean())
     out["cornering_longest_s"] = _longest_run(corner, dt)
-    events = drive.meta.get("events") or []
     kinds: dict[str, int] = {}
-    for e in events:
-        if isinstance(e, dict) and "kind" in e:
+    for e in drive.record.events:
+        if isinstance(e, Mapping) and "kind" in e:
             kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
     out["events"] = kinds
     out["excitation"] = excitation(drive)

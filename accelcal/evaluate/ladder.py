@@ -23,9 +23,8 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing as mp
 import tomllib
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,6 +41,7 @@ from accelcal.core.cache import Cache
 from accelcal.core.errors import BadInput, did_you_mean
 from accelcal.core.progress import progress
 from accelcal.core.vocab import TRUTH_MODES
+from accelcal.evaluate.pool import WorkerPool
 from accelcal.evaluate.stats import summarize as stat
 from accelcal.sim.pipeline import DEFAULT_TEMPERATURE, TemperatureProfile, generate_drive
 from accelcal.sim.sensor import chain, spec_file
@@ -298,15 +298,19 @@ def _cell_task(args):
 
 def run_ladder(spec: LadderSpec, *, workers: int = 1, cache_dir: str | None = None) -> dict:
     """Every rung x seed (:func:`cell`), summarized (:func:`summarize`); the same numbers for any
-    ``workers`` (each cell is seeded and runs torch on one thread)."""
+    ``workers`` (each cell is seeded and runs torch on one thread): ``workers`` > 1 runs the cells on
+    the campaigns' pool (:class:`accelcal.evaluate.pool.WorkerPool`, forked from its warm fork server)."""
     tasks = [(spec, v, s, cache_dir) for v in spec.rungs for s in range(spec.first_seed, spec.first_seed + spec.seeds)]
     if workers <= 1:
         cells = [_cell_task(t) for t in progress(tasks, total=len(tasks), desc=f"ladder {spec.name}", unit="cell")]
     else:
-
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            cells = list(progress(pool.map(_cell_task, tasks), total=len(tasks), desc=f"ladder {spec.name}",
-                                  unit="cell"))
+        try:
+            with WorkerPool(min(workers, len(tasks)), preload=(__name__,)) as pool:
+                cells = list(progress(pool.map(_cell_task, tasks), total=len(tasks), desc=f"ladder {spec.name}",
+                                      unit="cell"))
+        except BrokenProcessPool:
+            raise RuntimeError("a ladder worker process died (out of memory? a crash in native code?); rerun "
+                               "with --workers 1") from None
     return summarize(spec, cells)
 
 

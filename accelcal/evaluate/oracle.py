@@ -1,10 +1,13 @@
 """The floors: what is left of a simulated drive's error once its unit's TRUE parameters are known.
 
 A drive made by the simulator carries the drawn sensor unit in ``meta["sensor"]``
-(:meth:`accelcal.sim.sensor.unit.SensorUnit.to_dict`). Both floors are scored against the truth
-the calibrators are scored against: the truth columns :func:`accelcal.calib.api.calibrate` passes
-in (:func:`accelcal.calib.protocol.truth_columns`: ``f_band``, ``a_band``, or with
-``timing="instant"`` ``f_true``, ``a_kin``), on the same test rows.
+(:meth:`accelcal.sim.sensor.unit.SensorUnit.to_dict`), read here through the truth part of its
+record (:attr:`accelcal.core.record.DriveRecord.truth`), which the calibrator never gets. Both floors
+are scored against the truth the calibrators are scored against: the truth columns
+:func:`accelcal.calib.api.calibrate` passes in (:func:`accelcal.calib.protocol.truth_columns`:
+``f_band``, ``a_band``, or with ``timing="instant"`` ``f_true``, ``a_kin``), on the same test rows.
+The true turn-on beside a calibration's fitted per-drive offsets is this layer's too
+(:func:`add_true_turn_on`).
 
 * ``floor_static``: every deterministic error term of the unit undone sample by sample with its
   true parameters (:func:`accelcal.sim.sensor.chain.oracle_correct`, :func:`oracle_estimate`); noise,
@@ -78,12 +81,23 @@ _CHUNK = 8192
 Estimate = Callable[[object, slice], "np.ndarray | None"]
 
 
+def unit_of(drive) -> dict | None:
+    """The drive's simulated unit as ``SensorUnit.from_dict`` reads it (its record's truth part:
+    spec and realized parameters), None for a recording or a calibrator's view."""
+    truth = drive.record.truth
+    return None if truth is None else truth.unit_dict()
+
+
 def oracle_estimate(drive, rows: slice | None = None) -> np.ndarray | None:
     """Raw output corrected with the true sensor parameters, (n, 3) in the nominal sensor frame,
     or None when the drive carries no simulated unit (or no temperature to correct with). The
     temperature is the die's, ``temp_true``, what the tempcos saw; a drive written before the
     sensor's reading existed has only ``temp``, and there it is the die temperature."""
-    unit_d = (getattr(drive, "meta", None) or {}).get("sensor")
+    return _estimate(unit_of(drive), drive, rows)
+
+
+def _estimate(unit_d: dict | None, drive, rows: slice | None) -> np.ndarray | None:
+    """:func:`oracle_estimate` with the unit ``unit_d`` (a drive's own, or :func:`blind_unit`'s)."""
     col = "temp_true" if "temp_true" in drive else "temp"
     if not isinstance(unit_d, dict) or col not in drive:
         return None
@@ -98,7 +112,7 @@ def oracle_estimate(drive, rows: slice | None = None) -> np.ndarray | None:
 
 
 def blind_unit(test_unit: dict, train_units: Sequence[dict]) -> dict | None:
-    """``test_unit`` (a drive's ``meta["sensor"]``) with the mean turn-on bias of ``train_units`` in
+    """``test_unit`` (a drive's unit, :func:`unit_of`) with the mean turn-on bias of ``train_units`` in
     place of its own, or None when a training drive carries no unit or another unit (other
     realized fixed parameters: a cross-unit test has no blind floor to speak of)."""
     if not train_units or not isinstance(test_unit, dict) or any(not isinstance(u, dict) for u in train_units):
@@ -114,21 +128,44 @@ def blind_unit(test_unit: dict, train_units: Sequence[dict]) -> dict | None:
 def blind_estimate(train: Sequence) -> Estimate:
     """The :func:`oracle_estimate` of a test drive whose unit has the training drives' mean turn-on
     bias (:func:`blind_unit`): the static estimate behind ``floor_blind``."""
-    units = [(getattr(d, "meta", None) or {}).get("sensor") for d in train]
+    units = [unit_of(d) for d in train]
 
     def estimate(drive, rows: slice | None = None) -> np.ndarray | None:
-        meta = getattr(drive, "meta", None) or {}
-        blind = blind_unit(meta.get("sensor"), units)
-        if blind is None:
-            return None
-        return oracle_estimate(_with_meta(drive, {**meta, "sensor": blind}), rows)
+        blind = blind_unit(unit_of(drive), units)
+        return None if blind is None else _estimate(blind, drive, rows)
 
     return estimate
 
 
-def _with_meta(drive, meta: dict):
-    """The drive's columns under other metadata (no copy of the columns)."""
-    return type(drive)(drive.columns, meta)
+def true_turn_on(train: Sequence, offsets: dict) -> np.ndarray | None:
+    """(K, n_out) the training power-ups' drawn turn-on biases (each drive's record, raw axes) less
+    their equal-weight mean, in the order of ``offsets`` (a model's ``info["drive_offsets"]``,
+    :func:`accelcal.calib.drive_offsets.summary`: its ``members`` index ``train``, the drives the
+    calibration was given); None where a drive does not know it (a recording). A fitted offset is of
+    the calibrated output: o_d ~ -(C (b_d - mean b)) with C the inverse of the unit's scale and
+    misalignment, i.e. -(b_d - mean b) to the unit's scale error (~1 %)."""
+    out = []
+    for members in offsets["members"]:
+        truth = train[members[0]].record.truth
+        b = None if truth is None else truth.turn_on()
+        if b is None:
+            return None
+        out.append([float(b[AXES.index(a)]) for a in offsets["axes"]])
+    b = np.asarray(out)
+    return b - b.mean(0)
+
+
+def add_true_turn_on(report, train: Sequence):
+    """``report`` (a :class:`accelcal.calib.report.CalibrationReport` of ``calibrate(train, ...)``) with
+    the true turn-on differences beside every model's fitted offsets (``info["drive_offsets"]
+    ["turn_on_true"]``, :func:`true_turn_on`; None for recordings): what the calibrator cannot know,
+    added where the command, the benchmarks and RESULTS.md show it. Edits the info dicts in place."""
+    for model in report.models.values():
+        fit = model.info.get("drive_offsets")
+        if fit is not None and "members" in fit:
+            truth = true_turn_on(train, fit)
+            fit["turn_on_true"] = None if truth is None else truth.tolist()
+    return report
 
 
 def in_truth_units(drive, rows: slice, est: np.ndarray, prefix: str) -> np.ndarray | None:
@@ -257,5 +294,5 @@ class OracleFloor:
         return floors(drives, rows, truth, estimate=self.estimate, window_s=self.window_s, blind=blind)
 
 
-#: The floors of simulated drives (their unit in ``meta["sensor"]``).
+#: The floors of simulated drives (their unit in the record's truth part).
 oracle_floor = OracleFloor()

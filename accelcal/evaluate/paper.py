@@ -51,8 +51,8 @@ from accelcal.calib.online import rescore
 from accelcal.calib.registry import TRAINERS
 from accelcal.evaluate.datasheet import drive_turn_on_sigma
 from accelcal.evaluate.oracle import oracle_floor
+from accelcal.evaluate.pool import WorkerPool
 from accelcal.evaluate.stats import fmt, summarize, win_rate
-from accelcal.evaluate.stress.run import LocalPool
 from accelcal.sim.pipeline import generate_drive
 
 #: The paper's Table 1: trainer -> (test RMSE in m/s^2, iterations).
@@ -271,11 +271,11 @@ def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "inst
     per_seed, reports = [], []
     tasks = [(s, reference, timing, gn_rtol, scenario, duration, cache, tuple(sweep)) for s in seeds]
     if workers > 1 and drives is None and len(seeds) > 1:
-        # the seeds on the sweeps' pool: each fit is single-threaded and seeded, so the numbers are
-        # those of the loop below (tests/test_paper.py)
-        pool = LocalPool(min(workers, len(seeds)))
+        # the seeds on the campaigns' pool (accelcal.evaluate.pool): each fit is single-threaded and
+        # seeded, so the numbers are those of the loop below (tests/test_paper.py)
+        pool = WorkerPool(min(workers, len(seeds)), preload=(__name__,))
         try:
-            futures = [pool.pool.submit(_seed_task, t) for t in tasks]
+            futures = [pool.submit(_seed_task, t) for t in tasks]
             results = []
             for i, fut in enumerate(futures):
                 results.append(fut.result())

@@ -128,9 +128,9 @@ def check_drive(drive: Drive, *, need_pose: bool = True) -> None:
         raise BadInput("no raw accelerometer column (a_raw_x/y/z) to show", source=where)
 
 
-def _body_size(meta: dict) -> tuple[float, float, float]:
-    veh = meta.get("vehicle")
-    if isinstance(veh, dict):
+def _body_size(drive: Drive) -> tuple[float, float, float]:
+    veh = drive.record.vehicle            # the car's geometry (None: a recording, or a bare vehicle name)
+    if veh is not None:
         try:
             size = (float(veh["length"]), float(veh["width"]), float(veh.get("height", DEFAULT_BODY[2])))
             if all(np.isfinite(s) and s > 0 for s in size):
@@ -354,7 +354,7 @@ def log_drive(rec: rr.RecordingStream, drive: Drive, *, root: str = "", show_3d:
         rec.send_columns(join(root, "world/ego"), indexes=[ego_idx],
                          columns=rr.Transform3D.columns(translation=pos, quaternion=quat_xyzw))
         info.series[join(root, "world/ego")] = drive.n
-        length, width, height = _body_size(drive.meta)
+        length, width, height = _body_size(drive)
         rec.log(join(root, "world/ego/body"),
                 rr.Boxes3D(half_sizes=[[length / 2, width / 2, height / 2]], colors=[EGO_COLOR],
                            fill_mode=rr.components.FillMode.Solid, labels=["ego"]), static=True)

@@ -16,11 +16,11 @@ from accelcal.viewer.drive_log import _lanes, _traffic
 
 def title(drive: Drive) -> str:
     """``accelcal drive brake seed 0`` for a simulated drive; the file's name for a recording."""
-    m = drive.meta or {}
-    if m.get("scenario") is not None:
-        return f"accelcal drive {m['scenario']} seed {m.get('seed')}"
+    rec = drive.record
+    if rec.provenance.scenario is not None:
+        return f"accelcal drive {rec.provenance.scenario} seed {rec.seeds.seed}"
     name = drive.path.name if drive.path is not None else "recording"
-    src = m.get("imported_from")
+    src = rec.provenance.imported_from
     return f"{name} (recording" + (f" imported from {src})" if src and src != name else ")")
 
 

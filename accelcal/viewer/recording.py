@@ -51,8 +51,8 @@ def new_recording(recording_id: str | None = None) -> rr.RecordingStream:
 
 
 def _drive_id(drive: Drive) -> str:
-    m = drive.meta or {}
-    return _recording_id("drive", [m.get("scenario"), m.get("seed"), m.get("unit_seed"), drive.n,
+    rec = drive.record
+    return _recording_id("drive", [rec.provenance.scenario, rec.seeds.seed, rec.seeds.unit_seed, drive.n,
                                    float(drive.t[0]), float(drive.t[-1]), str(drive.path or "")])
 
 

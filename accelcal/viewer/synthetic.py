@@ -14,8 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from accelcal.core.drive import Drive
+from accelcal.core.units import G0
 
-G = 9.80665  # standard gravity, m/s^2 (ISO 80000-3)
+G = G0  # standard gravity g_n, m/s^2 (accelcal.core.units: 3rd CGPM 1901, ISO 80000-3)
 
 
 def circle_drive(duration: float = 20.0, rate_hz: float = 100.0, *, radius: float = 50.0, speed: float = 10.0,

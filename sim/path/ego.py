@@ -20,7 +20,7 @@ controller time constants and, for the ``idm`` policy, its IDM/MOBIL parameters,
 ``aggressive`` adds scheduled hard brakes and emergency lane changes (:class:`StyleEvents`).
 
 highway-env is imported inside the functions, as in :mod:`accelcal.sim.path.highway_adapter`
-(0.98 s at import, only highway-env scenarios need it).
+(0.9 s of CPU at import, only highway-env scenarios need it).
 """
 from __future__ import annotations
 

@@ -10,7 +10,7 @@
 * :func:`speed_up`: an equivalent, faster neighbour search and right-of-way check;
 * :func:`road_lanes`: the lane polylines, in the world frame of :mod:`accelcal.sim.path.traffic`.
 
-highway-env and gymnasium are imported inside the functions: the import costs 0.98 s and
+highway-env and gymnasium are imported inside the functions: the import costs 0.9 s of CPU and
 only highway-env scenarios need it (the canonical manoeuvres never load it).
 """
 from __future__ import annotations

@@ -65,6 +65,9 @@ def load_scenario(name_or_path: str | os.PathLike) -> ScenarioSpec:
         path = Path(s)
         if not path.is_file():
             raise BadInput("scenario file does not exist", source=s)
+    elif s in manoeuvres.KINDS:
+        raise BadInput(f"{s!r} is a built-in manoeuvre with no scenario file (accelcal.sim.pipeline.resolve_reference "
+                       f"builds it from its defaults; scenarios/{s}.toml would set its parameters)", field="--scenario")
     else:
         raise BadInput(f"unknown scenario {s!r}{did_you_mean(s, [*files, *manoeuvres.KINDS])} (known: "
                        f"{', '.join(files) or 'none'}; manoeuvres: {', '.join(manoeuvres.KINDS)}; or give a .toml path)",
@@ -75,6 +78,16 @@ def load_scenario(name_or_path: str | os.PathLike) -> ScenarioSpec:
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise BadInput(f"not valid TOML ({exc})", source=str(path)) from None
     return parse_scenario(data, name=path.stem, source=str(path), fingerprint=hashlib.sha256(raw).hexdigest())
+
+
+def check_scenario(name_or_path: str | os.PathLike) -> ScenarioSpec | None:
+    """What ``accelcal drive --scenario`` accepts, checked before the simulator's imports: a scenario file
+    (by name or path: its spec) or a built-in manoeuvre that no file names (None: the pipeline builds it
+    from its defaults, :func:`accelcal.sim.pipeline.resolve_reference`). Anything else raises BadInput."""
+    s = str(name_or_path)
+    if s in manoeuvres.KINDS and s not in _scenario_files():
+        return None
+    return load_scenario(s)
 
 
 def list_scenarios() -> list[ScenarioSpec]:

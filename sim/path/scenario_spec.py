@@ -405,7 +405,7 @@ def parse_road(c: _Checker, table) -> RoadSpec:
     if "roughness" in t:
         r = t["roughness"]
         if not isinstance(r, str) or r not in ISO8608:
-            c.fail("road.roughness", f"unknown ISO 8608 road class {r!r}{did_you_mean(str(r).upper(), ISO8608)}"
+            c.fail("road.roughness", f"unknown ISO 8608 road class {r!r}{did_you_mean(str(r).upper(), ISO8608, given=str(r))}"
                                      f" (known: {', '.join(ISO8608)})")
         kw["roughness"] = r
     if "gd_n0" in t:

@@ -43,10 +43,18 @@ approximation: the nonlinearity acts on the block average (the oversampled ADC's
 rectification of vibration *within* one 1/ODR block is not modelled.
 
 The spec and its units are :mod:`accelcal.sim.sensor.spec`; the realized parameters of one unit
-(SI: m/s^2, 1, rad, s, K) are :class:`accelcal.sim.sensor.unit.SensorUnit`. :func:`oracle_correct`
-inverts the deterministic terms of the same chain with the unit's true parameters, so it lives
-beside :func:`_forward`. :func:`simulate_gyro` is the part's gyroscope on the same chain (same
-output instants, noise generators, low-pass and register functions).
+(SI: m/s^2, 1, rad, s, K) are :class:`accelcal.sim.sensor.unit.SensorUnit`. The chain's parts live
+by what they hold: this module the forward chain (inputs, vibration, axes, noise, filters);
+:mod:`accelcal.sim.sensor.transfer` the deterministic per-axis terms (:func:`_forward`) beside their
+inverse with the unit's true parameters (:func:`oracle_correct`); :mod:`accelcal.sim.sensor.register`
+the output register (:func:`clip_quantize`, :func:`quantize`). All of them are importable from here.
+:func:`simulate_gyro` is the part's gyroscope on the same chain (same output instants, noise
+generators, low-pass and register functions).
+
+Random streams: each noise term of a drive draws from its own *named* stream below the drive's
+noise generator (``seeds.streams(rng, "noise")``: ``"white"``, ``"gauss_markov"``, ``"flicker"``,
+``"random_walk"``, ``"vibration"``, ``"engine_phase"``; the gyro's ``seeds.streams(rng,
+"gyro_noise")``); a new term asks for a new name (:mod:`accelcal.sim.seeds`).
 """
 from __future__ import annotations
 
@@ -58,10 +66,14 @@ from scipy import signal
 
 from accelcal.core.errors import BadInput
 
+from accelcal.sim import seeds
 from accelcal.sim.sensor import noise
 from accelcal.sim.sensor.spec import G0, SensorSpec
-from accelcal.sim.sensor.thermal import hysteresis_branch
-from accelcal.sim.sensor.unit import SensorUnit, micro_nonlinearity
+from accelcal.sim.sensor.unit import SensorUnit
+# the chain's deterministic terms and their inverse, and its output register, live in modules of
+# their own; re-exported here, where every caller has always found them
+from accelcal.sim.sensor.register import _register, clip_quantize, quantize  # noqa: F401
+from accelcal.sim.sensor.transfer import _cross_micro, _forward, branch_of, oracle_correct  # noqa: F401
 
 
 @dataclass(frozen=True)
@@ -120,9 +132,9 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
     otherwise, and when the ODR is above the input rate). Returns ``N // M`` output samples at the
     ODR; output ``k`` closes the block of input samples ``k M .. k M + M - 1`` (``idx = k M + M - 1``),
     so it lags the truth at ``idx`` by the filters' group delay, as a real part does; ``f_band`` is
-    ``f_true`` through the same linear chain (:func:`band_limit`). The noise streams are children
-    of ``rng`` (one per term), so the same rng state gives bit-identical output and switching a
-    term off leaves the other realizations unchanged.
+    ``f_true`` through the same linear chain (:func:`band_limit`). The noise streams are named
+    children of ``rng`` (one per term, module docstring), so the same rng state gives bit-identical
+    output and switching a term off, or adding one, leaves the other realizations unchanged.
     """
     spec = unit.spec
     f_true = np.asarray(f_true, dtype=float)
@@ -135,7 +147,7 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
                        field="temp")
     _require_finite("temp", temp)
     m, fs_out, n = _output_grid(spec, fs_in, len(f_true), "sensor.simulate", "f_true")
-    r_white, r_gm, r_fl, r_rw, r_vib, r_phase, *_ = rng.spawn(8)
+    streams = seeds.streams(rng, "noise")
     average = spec.filter.enabled
     k0 = np.arange(n) * m
     idx = k0 + (m - 1)
@@ -151,9 +163,9 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
             if hi > fs_in / 2:
                 raise BadInput(f"upper edge {hi:g} Hz is above the input Nyquist {fs_in / 2:g} Hz",
                                source=spec.source, field="key 'vibration.band_hz'")
-            f += _vibration_random(unit.vib_psd, lo, hi, n, m, fs_in, average, r_vib)
+            f += _vibration_random(unit.vib_psd, lo, hi, n, m, fs_in, average, streams("vibration"))
         if len(vs.orders) and vs.engine_rpm > 0:
-            phases = r_phase.uniform(0, 2 * math.pi, (len(vs.orders), 3))
+            phases = streams("engine_phase").uniform(0, 2 * math.pi, (len(vs.orders), 3))
             for j, order in enumerate(vs.orders):
                 freq = order * vs.engine_rpm / 60.0
                 if freq >= fs_in / 2:
@@ -173,21 +185,13 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
     # 5) noise at the ODR (two-sided density; aliasing of the input band when not averaging)
     fl = spec.flicker
     _add_noise(y, fs_out if average else fs_in, fs_out, unit.n2, (unit.gm_sigma, unit.gm_tau),
-               (unit.flicker_b, fl.tau_min_s, fl.tau_max_s, fl.poles_per_decade), unit.rw_k,
-               (r_white, r_gm, r_fl, r_rw))
+               (unit.flicker_b, fl.tau_min_s, fl.tau_max_s, fl.poles_per_decade), unit.rw_k, streams)
     # 6) digital low-pass at the ODR, started in steady state on the first sample
     y = _lowpass_rows(spec, y, fs_out)
     # 7) output register: saturation, quantization
     y = _register(spec, y)
     return SensorOutput(idx=idx, a_raw=np.ascontiguousarray(y.T), f_band=np.ascontiguousarray(f_band.T),
                         temp=t_out.copy(), fs_out=fs_out, rectification=rect)
-
-
-def branch_of(unit: SensorUnit, temp: np.ndarray) -> np.ndarray | None:
-    """The hysteresis branch at the output instants, None when the unit has no hysteresis."""
-    if not np.any(unit.hyst):
-        return None
-    return hysteresis_branch(temp, unit.spec.temperature.hysteresis_width_k)
 
 
 def _rectified_power(unit: SensorUnit, f_true: np.ndarray, n: int, m: int, fs_in: float):
@@ -224,21 +228,21 @@ def _rectified_power(unit: SensorUnit, f_true: np.ndarray, n: int, m: int, fs_in
 
 
 def _add_noise(y: np.ndarray, fs_noise: float, fs_out: float, n2: np.ndarray, gm, flicker, rw_k: np.ndarray,
-               rngs) -> None:
+               streams: seeds.Streams) -> None:
     """Add the noise terms to rows ``y`` (3, n) in place: white (two-sided ``n2`` at ``fs_noise``),
     Gauss-Markov ``gm = (sigma, tau)``, 1/f ``flicker = (B, tau_min, tau_max, poles_per_decade)``,
-    random walk ``rw_k``, each from its own generator of ``rngs``; a term at zero draws nothing."""
-    r_white, r_gm, r_fl, r_rw = rngs
+    random walk ``rw_k``, each from its own named stream of ``streams`` (``"white"``,
+    ``"gauss_markov"``, ``"flicker"``, ``"random_walk"``); a term at zero draws nothing."""
     n = y.shape[1]
     if np.any(n2 > 0):
-        y += noise.white(n2, n, fs_noise, r_white)
+        y += noise.white(n2, n, fs_noise, streams("white"))
     if gm is not None and np.any(gm[0] > 0):
-        y += noise.gauss_markov(gm[0], gm[1], n, fs_out, r_gm)
+        y += noise.gauss_markov(gm[0], gm[1], n, fs_out, streams("gauss_markov"))
     b, tau_min, tau_max, poles = flicker
     if np.any(b > 0):
-        y += noise.FlickerDesign(tau_min, tau_max, poles, fs_out).generate(b, n, r_fl)
+        y += noise.FlickerDesign(tau_min, tau_max, poles, fs_out).generate(b, n, streams("flicker"))
     if np.any(rw_k > 0):
-        y += noise.random_walk(rw_k, n, fs_out, r_rw)
+        y += noise.random_walk(rw_k, n, fs_out, streams("random_walk"))
 
 
 def _output_grid(spec, fs_in: float, n_in: int, source: str, field: str) -> tuple[int, float, int]:
@@ -275,7 +279,7 @@ def simulate_gyro(unit: SensorUnit, w_true: np.ndarray, f_true: np.ndarray, temp
             raise BadInput(f"{name} must have shape ({len(temp)}, 3), got {x.shape}", source="sensor.simulate_gyro",
                            field=name)
     m, fs_out, n = _output_grid(spec, fs_in, len(w_true), "sensor.simulate_gyro", "w_true")
-    r_white, r_fl, r_rw, *_ = rng.spawn(4)
+    streams = seeds.streams(rng, "gyro_noise")
     average = spec.filter.enabled
     idx = np.arange(n) * m + (m - 1)
     w = _block_rows(w_true, n, m, average, "w_true")
@@ -291,7 +295,7 @@ def simulate_gyro(unit: SensorUnit, w_true: np.ndarray, f_true: np.ndarray, temp
     gs = spec.gyro
     _add_noise(y, fs_out if average else fs_in, fs_out, g.n2, None,
                (g.flicker_b, gs.flicker_tau_min_s, gs.flicker_tau_max_s, gs.flicker_poles_per_decade), g.rw_k,
-               (r_white, None, r_fl, r_rw))
+               streams)
     y = _lowpass_rows(spec, y, fs_out)
     y = clip_quantize(y, gs.range_dps * math.pi / 180, gs.saturation,
                       gs.lsb_mdps * math.pi / 180e3 if gs.lsb_mdps > 0 else None, "round")
@@ -350,147 +354,6 @@ def _require_finite(name: str, arr: np.ndarray) -> None:
 
 def _lowpass(order: int, bw: float, fs: float) -> np.ndarray:
     return signal.butter(order, bw, fs=fs, output="sos")
-
-
-def _forward(unit: SensorUnit, u: np.ndarray, dT: np.ndarray, branch: np.ndarray | None = None,
-             power: np.ndarray | None = None) -> np.ndarray:
-    """The deterministic terms on sensed-axis force ``u`` (3, n): scale(T), nonlinearity, g^2
-    cross-coupling, micro-nonlinearity, bias(T), hysteresis (``branch``, :func:`branch_of`) and
-    rectification (``power``, :func:`_rectified_power`); module docstring: the chain."""
-    y = np.empty_like(u)
-    b = unit.total_bias
-    for i in range(3):
-        ui = u[i]
-        gain = (1.0 + unit.scale[i]) + unit.tc_scale[i] * dT
-        if unit.tc_scale2[i]:
-            gain = gain + unit.tc_scale2[i] * dT * dT
-        yi = gain * ui
-        if unit.k2[i] or unit.k3[i]:
-            u2 = ui * ui
-            yi += unit.k2[i] * u2 + unit.k3[i] * u2 * ui
-        yi += _cross_micro(unit, i, u)
-        yi += b[i] + unit.tc_bias[i] * dT
-        if unit.tc_bias2[i]:
-            yi += unit.tc_bias2[i] * dT * dT
-        if branch is not None and unit.hyst[i]:
-            yi += 0.5 * unit.hyst[i] * branch
-        if power is not None and unit.vre[i]:
-            yi += unit.vre[i] * power[i]
-        y[i] = yi
-    return y
-
-
-def _cross_micro(unit: SensorUnit, i: int, u: np.ndarray) -> np.ndarray | float:
-    """Axis ``i``'s g^2 cross-coupling (IEEE Std 1293: ``K_ip u_i u_p + K_io u_i u_o``, ``p, o`` the next
-    two axes cyclically) and micro-nonlinearity ``d_i(u_i)``; 0 when the unit has neither."""
-    out = 0.0
-    if unit.k_ip[i] or unit.k_io[i]:
-        out = u[i] * (unit.k_ip[i] * u[(i + 1) % 3] + unit.k_io[i] * u[(i + 2) % 3])
-    if unit.micro_amp[i]:
-        out = out + micro_nonlinearity(unit, i, u[i])
-    return out
-
-
-def _register(spec: SensorSpec, y: np.ndarray) -> np.ndarray:
-    """Clip at the range, then quantize to the LSB (:func:`quantize`, ``quantization.mode``)."""
-    q = spec.quantization
-    return clip_quantize(y, spec.output.range_g * G0, spec.output.saturation,
-                         q.lsb_mg * G0 * 1e-3 if q.enabled else None, q.mode)
-
-
-def clip_quantize(y: np.ndarray, limit: float, saturation: bool, lsb: float | None, mode: str) -> np.ndarray:
-    """An output register: clip at +-``limit`` (when ``saturation``), quantize to ``lsb``
-    (:func:`quantize`; ``None``: not quantized) and clip again (the top code can round past it)."""
-    if saturation:
-        y = np.clip(y, -limit, limit)
-    if lsb is not None:
-        y = quantize(y, lsb, mode)
-        if saturation:
-            y = np.clip(y, -limit, limit)
-    return y
-
-
-def quantize(y: np.ndarray, lsb: float, mode: str = "round") -> np.ndarray:
-    """Quantize rows ``y`` (3, n) to multiples of ``lsb`` along time (axis 1).
-
-    ``"round"`` (every shipped preset): each sample to the nearest code on its own, as a SAR or
-    flash conversion or a decimator that rounds its output word does; the error is uniform in
-    +-LSB/2 (RMS LSB/sqrt(12) = 0.29 LSB, no bias) for any signal that spans several codes.
-
-    ``"error-feedback"``: first-order error feedback (noise-shaping requantization, Spang &
-    Schultheiss, "Reduction of quantizing noise by use of feedback", IRE Trans. Commun. Syst.,
-    1962): ``q_k = round(x_k + e_{k-1})``, ``e_k = x_k + e_{k-1} - q_k``. A decimator that carries
-    the residual of its word-length reduction into the next output word behaves so; the datasheets
-    behind the shipped presets (LSM6DSO, ADIS16470, ADXL335 + ADC) document no such stage, so use it
-    only for a part documented to do it. The running sum of the output tracks that of the input
-    within half an LSB (the error is high-passed: 0.41 LSB RMS per sample, but no drift). Closed
-    form ``q_k = round(S_k) - round(S_{k-1})`` with ``S_k = sum_{j<=k} x_j`` (in LSB), vectorized
-    with cumsum/round/diff: ~100-400x faster than the per-sample loop (``benchmarks/sensor.py``,
-    ``quantization_speedup``).
-    """
-    c = y / lsb
-    if mode == "round":
-        codes = np.round(c)
-    elif mode == "error-feedback":
-        # Only fractional parts are accumulated (integer parts pass straight through), so the
-        # running sum stays small and exact to ~1e-9 LSB however long the drive is.
-        whole = np.floor(c)
-        r = np.round(np.cumsum(c - whole, axis=1))
-        codes = whole + np.diff(r, axis=1, prepend=0.0)
-    else:
-        raise BadInput(f"quantization mode {mode!r} is not 'round' or 'error-feedback'",
-                       source="sensor.quantize", field="mode")
-    return codes * lsb
-
-
-def oracle_correct(unit: SensorUnit, a_raw: np.ndarray, temp: np.ndarray,
-                   branch: np.ndarray | None = None) -> np.ndarray:
-    """Undo the deterministic terms with the unit's true parameters: bias (constant + turn-on +
-    temperature + hysteresis), scale (+ temperature), nonlinearity, g^2 cross-coupling and
-    micro-nonlinearity (Newton on each axis's transfer curve, the other axes at their last iterate)
-    and the mounting/cross-axis matrix. What remains, against the band-limited truth ``f_band``, is
-    noise, vibration and its rectification (it depends on high-frequency truth no drive stores),
-    quantization and the small part of the nonlinear and temperature terms that the low-pass does not
-    commute with (they act before it). ``branch``: the hysteresis branch of these rows when they are
-    a slice of a drive (the play operator has memory: compute it on the whole drive's ``temp``);
-    None computes it from ``temp``. Returns (M, 3) m/s^2 in the nominal frame."""
-    a_raw = np.asarray(a_raw, dtype=float)
-    temp = np.asarray(temp, dtype=float)
-    if a_raw.ndim != 2 or a_raw.shape[1] != 3 or temp.shape != (len(a_raw),):
-        raise BadInput(f"a_raw must be (M, 3) and temp (M,), got {a_raw.shape} and {temp.shape}",
-                       source="sensor.oracle_correct", field="a_raw")
-    dT = temp - unit.spec.temperature.reference_c
-    if branch is None:
-        branch = branch_of(unit, temp)
-    y = a_raw.T
-    u = np.empty_like(y)
-    b = unit.total_bias
-    gains, rs = [], []
-    for i in range(3):
-        gain = (1.0 + unit.scale[i]) + unit.tc_scale[i] * dT + unit.tc_scale2[i] * dT * dT
-        r = y[i] - b[i] - unit.tc_bias[i] * dT - unit.tc_bias2[i] * dT * dT
-        if branch is not None:
-            r = r - 0.5 * unit.hyst[i] * branch
-        gains.append(gain)
-        rs.append(r)
-        u[i] = r / gain
-    coupled = bool(np.any(unit.k_ip) or np.any(unit.k_io) or np.any(unit.micro_amp))
-    if coupled or np.any(unit.k2) or np.any(unit.k3):
-        for _ in range(8):
-            prev = u.copy()
-            for i in range(3):
-                ui, k2, k3 = prev[i], unit.k2[i], unit.k3[i]
-                if not (k2 or k3 or unit.k_ip[i] or unit.k_io[i] or unit.micro_amp[i]):
-                    continue
-                cp = unit.k_ip[i] * prev[(i + 1) % 3] + unit.k_io[i] * prev[(i + 2) % 3]
-                g = (gains[i] + cp) * ui + k2 * ui * ui + k3 * ui ** 3 - rs[i]
-                dg = gains[i] + cp + 2 * k2 * ui + 3 * k3 * ui * ui
-                if unit.micro_amp[i]:
-                    g = g + micro_nonlinearity(unit, i, ui)
-                    dg = dg + micro_nonlinearity(unit, i, ui, derivative=True)
-                u[i] = ui - g / dg
-    f = np.linalg.solve(unit.C, u)
-    return np.ascontiguousarray(f.T)
 
 
 def _vibration_random(psd1: np.ndarray, lo: float, hi: float, n: int, m: int, fs_in: float, average: bool,

@@ -13,7 +13,8 @@ Allan deviation at tau = 1 s. They differ by sqrt(2): N = D / sqrt(2).
 
 Units: specs use the unit named in each key (``offset_mg`` in mg, ``density_ug`` in ug/sqrt(Hz),
 ...); a value may also be a string with an explicit unit, e.g. ``density_ug = "0.0011 m/s^2/rtHz"``.
-1 g = 9.80665 m/s^2. Spreads named ``*_3sigma`` are the datasheet's +- limits read as 3 sigma
+Each unit's factor to SI is in the one table of :mod:`accelcal.core.units`; 1 g = g_n = ``G0``.
+Spreads named ``*_3sigma`` are the datasheet's +- limits read as 3 sigma
 (:func:`accelcal.sim.sensor.unit.draw_unit` draws ``N(mean, (spread/3)^2)``). The turn-on bias
 is a 1-sigma run-to-run figure.
 
@@ -24,46 +25,19 @@ lag of the reading in the drive's ``temp`` column; the die temperature is ``temp
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-G0 = 9.80665
-
-
-_DEG = math.pi / 180.0
+# G0 is re-exported: ``from accelcal.sim.sensor.spec import G0`` is the one constant of accelcal.core.units
+from accelcal.core.units import G0, QUANTITIES  # noqa: F401
+from accelcal.core.units import UNITS as UNIT_TABLE
 
 
 # -- units ---------------------------------------------------------------------------------------
-#: dimension -> {unit spelling: factor to SI}. A key's own unit must be one of its dimension's.
-UNITS: dict[str, dict[str, float]] = {
-    "accel": {"m/s^2": 1.0, "m/s2": 1.0, "g": G0, "mg": G0 * 1e-3, "ug": G0 * 1e-6},
-    "density": {"m/s^2/rtHz": 1.0, "m/s^2/sqrt(Hz)": 1.0, "mg/rtHz": G0 * 1e-3, "mg/sqrt(Hz)": G0 * 1e-3,
-                "ug/rtHz": G0 * 1e-6, "ug/sqrt(Hz)": G0 * 1e-6, "m/s/rth": 1 / 60.0, "m/s/sqrt(h)": 1 / 60.0},
-    "rw": {"m/s^2/rts": 1.0, "m/s^2*rtHz": 1.0, "ug/rts": G0 * 1e-6, "ug*rtHz": G0 * 1e-6,
-           "mg/rts": G0 * 1e-3, "m/s^2/rth": 1 / 60.0},
-    "ratio": {"1": 1.0, "%": 1e-2, "ppm": 1e-6},
-    "angle": {"rad": 1.0, "mrad": 1e-3, "deg": math.pi / 180},
-    "time": {"s": 1.0, "ms": 1e-3, "min": 60.0, "h": 3600.0},
-    "freq": {"Hz": 1.0, "kHz": 1e3},
-    "temp": {"degC": 1.0, "C": 1.0},
-    "temp_diff": {"K": 1.0, "degC": 1.0},
-    "tc_accel": {"m/s^2/K": 1.0, "mg/K": G0 * 1e-3, "mg/degC": G0 * 1e-3, "ug/K": G0 * 1e-6,
-                 "ug/degC": G0 * 1e-6},
-    "tc_ratio": {"1/K": 1.0, "ppm/K": 1e-6, "ppm/degC": 1e-6, "%/K": 1e-2, "%/degC": 1e-2},
-    "tc2_accel": {"m/s^2/K^2": 1.0, "mg/K^2": G0 * 1e-3, "ug/K^2": G0 * 1e-6},
-    "tc2_ratio": {"1/K^2": 1.0, "ppm/K^2": 1e-6},
-    "vre": {"ug/g^2": 1e-6 / G0, "mg/g^2": 1e-3 / G0, "1/(m/s^2)": 1.0},
-    "psd": {"g^2/Hz": G0 * G0, "(m/s^2)^2/Hz": 1.0, "m^2/s^4/Hz": 1.0},
-    "rpm": {"rpm": 1.0},
-    # the gyroscope's dimensions (SI: rad/s); 1 deg/h/sqrt(h) = 1/60 deg/h/sqrt(s)
-    "rate": {"rad/s": 1.0, "dps": _DEG, "deg/s": _DEG, "mdps": _DEG * 1e-3, "deg/h": _DEG / 3600.0},
-    "rate_density": {"rad/s/rtHz": 1.0, "dps/rtHz": _DEG, "mdps/rtHz": _DEG * 1e-3, "deg/rth": _DEG / 60.0},
-    "rate_rw": {"rad/s/rts": 1.0, "dps/rts": _DEG, "mdps/rts": _DEG * 1e-3, "deg/h/rth": _DEG / 3600.0 / 60.0},
-    "g_sens": {"rad/s/(m/s^2)": 1.0, "dps/g": _DEG / G0, "mdps/g": _DEG * 1e-3 / G0, "deg/h/g": _DEG / 3600.0 / G0},
-    "tc_rate": {"rad/s/K": 1.0, "dps/K": _DEG, "dps/degC": _DEG, "mdps/K": _DEG * 1e-3, "mdps/degC": _DEG * 1e-3},
-    "count": {"1": 1.0},
-}
+#: dimension -> {unit spelling: factor to SI}: a view of the one table (:mod:`accelcal.core.units`,
+#: ``QUANTITIES`` and ``UNITS``). A key's own unit must be one of its dimension's.
+UNITS: dict[str, dict[str, float]] = {dim: {u: UNIT_TABLE[u].factor for u in spellings}
+                                      for dim, spellings in QUANTITIES.items()}
 
 
 def _key(kind: str, default: Any, *, unit: str = "1", dim: str = "count", check: str | None = None,

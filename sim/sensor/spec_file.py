@@ -3,7 +3,8 @@
 :func:`load_spec` resolves a preset (``sim/sensor/presets/NAME.toml``) or a path, applies overrides
 and builds a :class:`accelcal.sim.sensor.spec.SensorSpec` through :func:`build_spec`, which checks
 each key against the schema of :mod:`accelcal.sim.sensor.spec` (kind, unit, constraint), converts
-explicit units (``"0.0011 m/s^2/rtHz"``) and runs the checks that span sections. Bad input raises
+explicit units (``"0.0011 m/s^2/rtHz"``, by the one table of :mod:`accelcal.core.units`) and runs
+the checks that span sections. Bad input raises
 :class:`accelcal.core.errors.BadInput` naming the file and the key.
 """
 from __future__ import annotations
@@ -17,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from accelcal.core import resources
+from accelcal.core import resources, units
 from accelcal.core.errors import BadInput, did_you_mean
-from accelcal.sim.sensor.spec import CHOICES, SECTIONS, SIGMA_CONVENTIONS, TOP_KEYS, UNITS, SensorSpec
+from accelcal.sim.sensor.spec import CHOICES, SECTIONS, SIGMA_CONVENTIONS, TOP_KEYS, SensorSpec
 
 _UNIT_STRING = re.compile(r"^\s*([-+0-9.eE]+)\s*(\S.*?)\s*$")
 
@@ -131,16 +132,17 @@ def _number(v, f, full: str, where: str) -> float:
         m = _UNIT_STRING.match(v)
         if not m:
             raise BadInput(f"{v!r} is not 'NUMBER UNIT'", source=where, field=f"key '{full}'")
-        table = UNITS[md["dim"]]
+        spellings = units.QUANTITIES[md["dim"]]
         unit = m.group(2)
-        if unit not in table:
-            raise BadInput(f"unknown unit {unit!r} in {v!r} (expected one of: {', '.join(table)})",
+        if unit not in spellings:
+            raise BadInput(f"unknown unit {unit!r} in {v!r} (expected one of: {', '.join(spellings)})",
                            source=where, field=f"key '{full}'")
         try:
             num = float(m.group(1))
         except ValueError:
             raise BadInput(f"{m.group(1)!r} is not a number", source=where, field=f"key '{full}'") from None
-        v = num * table[unit] / table[md["unit"]]
+        # the one table's factors (accelcal.core.units); the key's own unit is the number itself
+        v = units.convert(num, unit, md["unit"])
     if not isinstance(v, (int, float)):
         raise BadInput(f"must be a number, got {v!r}", source=where, field=f"key '{full}'")
     v = float(v)

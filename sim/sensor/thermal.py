@@ -8,6 +8,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from accelcal.core.errors import BadInput
+from accelcal.sim import seeds
 from accelcal.sim.sensor.spec import TempSensorSpec
 
 
@@ -66,7 +67,8 @@ def read_temperature(spec: TempSensorSpec, offset_c: float, temp_true: np.ndarra
     1. first-order lag ``tau_s`` (:func:`lag_first_order`): a sensor beside the MEMS on the die
        follows it closely, one on the board lags it (lumped thermal mass, Newton's law of cooling);
     2. + the unit's offset ``offset_c`` (:func:`accelcal.sim.sensor.unit.draw_temp_sensor`);
-    3. + white noise ``noise_c`` RMS per reading (``rng``; nothing drawn when it is 0);
+    3. + white noise ``noise_c`` RMS per reading (``rng``'s stream ``"noise"``, ``seeds.streams``;
+       nothing drawn when it is 0);
     4. rounded to the register's LSB ``resolution_c`` (e.g. 1/256 degC for LSM6DSO's 256 LSB/degC,
        DS12140 Table 4), ``round`` quantization like the accelerometer's.
 
@@ -88,7 +90,7 @@ def read_temperature(spec: TempSensorSpec, offset_c: float, temp_true: np.ndarra
     if offset_c != 0:
         y = y + offset_c
     if spec.noise_c > 0:
-        y = y + spec.noise_c * rng.standard_normal(len(y))
+        y = y + spec.noise_c * seeds.streams(rng, "temp_sensor_noise")("noise").standard_normal(len(y))
     if spec.resolution_c > 0:
         y = np.round(y / spec.resolution_c) * spec.resolution_c
     return y

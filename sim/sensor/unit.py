@@ -11,21 +11,30 @@ saved drive. :class:`GyroUnit` is the same for the part's gyroscope (``SensorUni
 by :func:`unit_for` on the gyro's own streams of the seed tree, ``None`` when the spec has none).
 The temperature sensor's offset (``SensorUnit.temp_offset_c``, :func:`draw_temp_sensor`) is drawn
 on its own stream too, so adding ``[temp_sensor]`` leaves every other realized parameter as it was.
+
+The accelerometer's draw is a table, :data:`TERMS`: one :class:`Term` per realized parameter (its
+SensorUnit fields and their SI units, the spec section that switches it, its random stream's
+*name*, its distribution). Units come from the one table of :mod:`accelcal.core.units`. Each
+term draws on the stream its name keys (:func:`accelcal.sim.seeds.streams`): a new term is one
+entry in :data:`TERMS` under a new name, plus its field of :class:`SensorUnit`, and moves no other
+term's draw (``tests/test_named_streams.py``).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from accelcal.core.errors import BadInput
+from accelcal.core.units import G0, to_si
 
 from accelcal.sim import seeds
 
 from accelcal.sim.sensor import noise
-from accelcal.sim.sensor.spec import G0, SIGMA_CONVENTIONS, SensorSpec
+from accelcal.sim.sensor.spec import SECTIONS, SIGMA_CONVENTIONS, SensorSpec
 from accelcal.sim.sensor.spec_file import build_spec
 
 
@@ -38,20 +47,9 @@ def _rot_zyx(rpy: np.ndarray) -> np.ndarray:
                      [-sp, cp * sr, cp * cr]])
 
 
-_UNIT_ARRAYS = ("bias", "turn_on", "scale", "k2", "k3", "cross", "mounting_rad", "tc_bias", "tc_scale",
-                "n2", "gm_sigma", "gm_tau", "flicker_b", "rw_k", "vib_psd", "order_amp", "tc_bias2", "tc_scale2",
-                "hyst", "vre", "k_ip", "k_io", "micro_amp", "micro_freq", "micro_phase")
-#: realized arrays a drive written before they existed does not have: zeros (the term did not exist)
-_OPTIONAL_ARRAYS = ("tc_bias2", "tc_scale2", "hyst", "vre", "k_ip", "k_io", "micro_amp", "micro_freq", "micro_phase")
 #: random Fourier features per axis of the micro-nonlinearity (:func:`micro_nonlinearity`)
 MICRO_FEATURES = 32
-_SHAPES = {"cross": (3, 3), "micro_freq": (3, MICRO_FEATURES), "micro_phase": (3, MICRO_FEATURES)}
 
-
-_GYRO_ARRAYS = ("bias", "turn_on", "scale", "cross", "g_sens", "tc_bias", "tc_scale", "n2", "flicker_b", "rw_k")
-_GYRO_UNITS = {"bias": "rad/s", "turn_on": "rad/s", "scale": "1", "cross": "1", "g_sens": "rad/s/(m/s^2)",
-               "tc_bias": "rad/s/K", "tc_scale": "1/K", "n2": "rad/s/sqrt(Hz) two-sided", "flicker_b": "rad/s",
-               "rw_k": "rad/s/sqrt(s)"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,7 +79,7 @@ class GyroUnit:
 
     def to_dict(self) -> dict:
         return {"realized": {k: np.asarray(getattr(self, k)).tolist() for k in _GYRO_ARRAYS},
-                "units": dict(_GYRO_UNITS)}
+                "units": {k: u for t in GYRO_TERMS for k, u in t.fields.items()}}
 
     @classmethod
     def from_dict(cls, d: dict) -> "GyroUnit":
@@ -171,14 +169,7 @@ class SensorUnit:
         """JSON-able: the spec (TOML-shaped) and the realized SI parameters (drive meta["sensor"])."""
         return {"name": self.spec.name, "spec": self.spec.to_dict(), "spec_source": self.spec.source,
                 "realized": {k: np.asarray(getattr(self, k)).tolist() for k in _UNIT_ARRAYS},
-                "units": {"bias": "m/s^2", "turn_on": "m/s^2", "scale": "1", "k2": "1/(m/s^2)",
-                          "k3": "1/(m/s^2)^2", "cross": "1", "mounting_rad": "rad", "tc_bias": "m/s^2/K",
-                          "tc_scale": "1/K", "n2": "m/s^2/sqrt(Hz) two-sided", "gm_sigma": "m/s^2",
-                          "gm_tau": "s", "flicker_b": "m/s^2", "rw_k": "m/s^2/sqrt(s)",
-                          "vib_psd": "(m/s^2)^2/Hz one-sided", "order_amp": "m/s^2", "tc_bias2": "m/s^2/K^2",
-                          "tc_scale2": "1/K^2", "hyst": "m/s^2", "vre": "1/(m/s^2)", "k_ip": "1/(m/s^2)",
-                          "k_io": "1/(m/s^2)", "micro_amp": "m/s^2", "micro_freq": "rad/(m/s^2)",
-                          "micro_phase": "rad"},
+                "units": {k: u for t in TERMS for k, u in t.fields.items()},
                 **({"gyro": self.gyro.to_dict()} if self.gyro is not None else {}),
                 "temp_sensor": {"realized": {"offset_c": float(self.temp_offset_c)}, "units": {"offset_c": "degC"}}}
 
@@ -191,7 +182,7 @@ class SensorUnit:
         if not isinstance(spec_d, dict):
             raise BadInput("'spec' is not a table", source=where)
         spec = build_spec(_legacy_spec(spec_d), d.get("spec_source", where))
-        vals = _arrays(d, _UNIT_ARRAYS, {**_SHAPES, "order_amp": (len(spec.vibration.orders), 3)}, where)
+        vals = _arrays(d, _UNIT_ARRAYS, {k: t.shape(k, spec) for t in TERMS for k in t.fields}, where)
         gyro = GyroUnit.from_dict(d["gyro"]) if "gyro" in d else None
         return cls(spec=spec, **vals, gyro=gyro, temp_offset_c=_temp_offset(d.get("temp_sensor")))
 
@@ -235,61 +226,141 @@ def spread_k(spec: SensorSpec) -> float:
 
 
 def draw_unit(spec: SensorSpec, rng: np.random.Generator) -> SensorUnit:
-    """Realize one unit of the part from the spec's means and 3-sigma spreads.
-
-    Each term draws from its own child stream (``rng.spawn``), so switching one term off or
-    changing its spread leaves the other terms' draws unchanged.
+    """Realize one unit of the part from the spec's means and 3-sigma spreads: every entry of
+    :data:`TERMS`, each on its own named stream below ``rng`` (``seeds.streams(rng, "unit")``), so
+    switching one term off, changing its spread or adding a term leaves the other draws unchanged.
     """
-    s = spec
-    k = spread_k(s)
-    (r_bias, r_turn, r_scale, r_k2, r_k3, r_cross, r_mount, r_tcb, r_tcs, r_more) = rng.spawn(10)
-    # terms added later draw from children of the spare stream, so every earlier draw is unchanged
-    r_tcb2, r_tcs2, r_hys, r_vre, r_kip, r_kio, r_micro, _r_spare = r_more.spawn(8)
-    z3 = np.zeros(3)
-    mg, fs = G0 * 1e-3, s.output.range_g * G0
-    on = s.bias.enabled
-    bias = _draw(r_bias, s.bias.offset_mg, s.bias.offset_3sigma_mg, k) * mg if on else z3
-    turn = r_turn.standard_normal(3) * np.asarray(s.bias.turn_on_mg) * mg if on else z3
-    on = s.scale.enabled
-    scale = _draw(r_scale, s.scale.error_ppm, s.scale.error_3sigma_ppm, k) * 1e-6 if on else z3
-    k2 = _draw(r_k2, s.scale.quadratic_pct_fs, s.scale.quadratic_3sigma_pct_fs, k) * 1e-2 / fs if on else z3
-    k3 = _draw(r_k3, s.scale.cubic_pct_fs, s.scale.cubic_3sigma_pct_fs, k) * 1e-2 / fs ** 2 if on else z3
-    m = s.misalignment
-    if m.enabled:
-        cross = np.array(m.matrix, dtype=float)
-        off = ~np.eye(3, dtype=bool)
-        cross[off] += r_cross.standard_normal(6) * (m.cross_axis_3sigma_pct * 1e-2 / k)
-        mount = _draw(r_mount, m.mounting_deg, m.mounting_3sigma_deg, k) * (math.pi / 180)
-    else:
-        cross, mount = np.eye(3), z3
-    t = s.temperature
-    tcb = _draw(r_tcb, t.bias_mg_per_k, t.bias_3sigma_mg_per_k, k) * mg if t.enabled else z3
-    tcs = _draw(r_tcs, t.scale_ppm_per_k, t.scale_3sigma_ppm_per_k, k) * 1e-6 if t.enabled else z3
-    tcb2 = _draw(r_tcb2, t.bias2_mg_per_k2, t.bias2_3sigma_mg_per_k2, k) * mg if t.enabled else z3
-    tcs2 = _draw(r_tcs2, t.scale2_ppm_per_k2, t.scale2_3sigma_ppm_per_k2, k) * 1e-6 if t.enabled else z3
-    hyst = _draw(r_hys, t.hysteresis_mg, t.hysteresis_3sigma_mg, k) * mg if t.enabled else z3
-    re = s.rectification
-    vre = _draw(r_vre, re.vre_ug_per_g2, re.vre_3sigma_ug_per_g2, k) * (1e-6 / G0) if re.enabled else z3
-    on = s.scale.enabled
-    k_ip = _draw(r_kip, s.scale.cross_ip_ug_per_g2, s.scale.cross_ip_3sigma_ug_per_g2, k) * (1e-6 / G0) if on else z3
-    k_io = _draw(r_kio, s.scale.cross_io_ug_per_g2, s.scale.cross_io_3sigma_ug_per_g2, k) * (1e-6 / G0) if on else z3
-    micro = _draw_micro(r_micro, s) if on else (z3, np.zeros((3, MICRO_FEATURES)), np.zeros((3, MICRO_FEATURES)))
-    n2 = (noise.two_sided_density(s.noise.density_ug, s.noise.convention) * G0 * 1e-6
-          if s.noise.enabled else z3)
-    gm = s.gauss_markov
-    v = s.vibration
-    return SensorUnit(
-        spec=spec, bias=bias, turn_on=turn, scale=scale, k2=k2, k3=k3, cross=cross, mounting_rad=mount,
-        tc_bias=tcb, tc_scale=tcs, tc_bias2=tcb2, tc_scale2=tcs2, hyst=hyst, vre=vre, k_ip=k_ip, k_io=k_io,
-        micro_amp=micro[0], micro_freq=micro[1], micro_phase=micro[2], n2=n2,
-        gm_sigma=np.asarray(gm.sigma_ug) * G0 * 1e-6 if gm.enabled else z3,
-        gm_tau=np.asarray(gm.tau_s, dtype=float),
-        flicker_b=np.asarray(s.flicker.b_ug) * G0 * 1e-6 if s.flicker.enabled else z3,
-        rw_k=np.asarray(s.random_walk.k_ug_rts) * G0 * 1e-6 if s.random_walk.enabled else z3,
-        vib_psd=np.asarray(v.random_g2_hz) * G0 * G0 if v.enabled else z3,
-        order_amp=(np.asarray(v.order_amp_mg, dtype=float).reshape(len(v.orders), 3) * mg
-                   if v.enabled else np.zeros((len(v.orders), 3))),
-    )
+    return SensorUnit(spec=spec, **_realize(TERMS, spec, seeds.streams(rng, "unit")))
+
+
+def _realize(terms, spec: SensorSpec, streams: seeds.Streams) -> dict[str, np.ndarray]:
+    """Every field of ``terms`` realized for ``spec``, each term on its named stream (:class:`Term`)."""
+    k = spread_k(spec)
+    vals: dict[str, np.ndarray] = {}
+    for term in terms:
+        if term.section is None or getattr(spec, term.section).enabled:
+            out = term.realize(spec, streams(term.stream) if term.stream else None, k)
+        else:
+            out = term.off(spec) if term.off else tuple(np.zeros(term.shape(f, spec)) for f in term.fields)
+        vals.update(zip(term.fields, out))
+    return vals
+
+
+# -- the accelerometer's terms: one entry each ----------------------------------------------------
+@dataclass(frozen=True)
+class Term:
+    """One realized term of :class:`SensorUnit` (module docstring; README "Where to add things").
+
+    ``fields``: the SensorUnit fields it fills -> their SI unit (``meta["sensor"]["units"]``);
+    ``section``: the spec section whose ``enabled`` switches it (off: zeros, or ``off(spec)``, and
+    nothing drawn; None: always realized); ``stream``: its named random stream (:func:`accelcal.sim.seeds.streams`,
+    draw ``"unit"``; None: nothing random); ``realize(spec, rng, k)``: one SI array per field, ``k``
+    the spread's sigma count (:func:`spread_k`); ``optional``: drives written before the term existed
+    lack it (read as zeros); ``shapes``: a field's shape when it is not (3,)."""
+
+    fields: dict[str, str]
+    section: str | None
+    stream: str | None
+    realize: Callable[[SensorSpec, np.random.Generator | None, float], tuple]
+    off: Callable[[SensorSpec], tuple] | None = None
+    optional: bool = False
+    shapes: dict[str, tuple[int, ...]] = field(default_factory=dict)
+
+    def shape(self, name: str, spec: SensorSpec | None = None) -> tuple[int, ...]:
+        if name == "order_amp":                       # one row per engine order of the spec
+            return (len(spec.vibration.orders) if spec is not None else 0, 3)
+        return self.shapes.get(name, (3,))
+
+
+def _unit_of(section: str, key: str) -> str:
+    """The unit a spec key is written in (its schema entry)."""
+    return next(f.metadata["unit"] for f in fields(SECTIONS[section]) if f.name == key)
+
+
+def _normal(section: str, mean: str, spread: str, per_fs: int = 0):
+    """``N(mean, (spread / k)^2)`` of two keys of ``section`` in SI (the one unit table,
+    :mod:`accelcal.core.units`); ``per_fs``: over the full scale to that power (a ``*_pct_fs`` term:
+    ``k_n FS^n = pct/100 FS``)."""
+    unit = _unit_of(section, mean)
+
+    def realize(spec, rng, k):
+        sec = getattr(spec, section)
+        x = to_si(_draw(rng, getattr(sec, mean), getattr(sec, spread), k), unit)
+        return (x / (spec.output.range_g * G0) ** per_fs if per_fs else x,)
+    return realize
+
+
+def _fixed(section: str, key: str, convert=None):
+    """A key's value in SI, nothing drawn (``convert``: applied first, e.g. the noise convention)."""
+    unit = _unit_of(section, key)
+
+    def realize(spec, rng, k):
+        sec = getattr(spec, section)
+        x = convert(sec) if convert else np.asarray(getattr(sec, key))
+        return (to_si(x, unit, stepwise=True),)
+    return realize
+
+
+def _turn_on(spec, rng, k):
+    return (to_si(rng.standard_normal(3) * np.asarray(spec.bias.turn_on_mg), "mg"),)
+
+
+def _axes(spec, rng, k):
+    m = spec.misalignment
+    cross = np.array(m.matrix, dtype=float)
+    cross[~np.eye(3, dtype=bool)] += rng.standard_normal(6) * (to_si(m.cross_axis_3sigma_pct, "%") / k)
+    return (cross,)
+
+
+def _order_amp(spec, rng, k):
+    v = spec.vibration
+    return (to_si(np.asarray(v.order_amp_mg, dtype=float).reshape(len(v.orders), 3), "mg"),)
+
+
+_MICRO_SHAPES = {"micro_freq": (3, MICRO_FEATURES), "micro_phase": (3, MICRO_FEATURES)}
+
+#: every realized term of the accelerometer, in the order of the drive record (``meta["sensor"]``).
+#: A new term is one entry here (with a *new* stream name: it takes its own stream and moves no
+#: other, :mod:`accelcal.sim.seeds`) and one field of :class:`SensorUnit`.
+TERMS: tuple[Term, ...] = (
+    Term({"bias": "m/s^2"}, "bias", "bias", _normal("bias", "offset_mg", "offset_3sigma_mg")),
+    Term({"turn_on": "m/s^2"}, "bias", "turn_on", _turn_on),
+    Term({"scale": "1"}, "scale", "scale", _normal("scale", "error_ppm", "error_3sigma_ppm")),
+    Term({"k2": "1/(m/s^2)"}, "scale", "k2", _normal("scale", "quadratic_pct_fs", "quadratic_3sigma_pct_fs", 1)),
+    Term({"k3": "1/(m/s^2)^2"}, "scale", "k3", _normal("scale", "cubic_pct_fs", "cubic_3sigma_pct_fs", 2)),
+    Term({"cross": "1"}, "misalignment", "cross", _axes, off=lambda spec: (np.eye(3),), shapes={"cross": (3, 3)}),
+    Term({"mounting_rad": "rad"}, "misalignment", "mounting",
+         _normal("misalignment", "mounting_deg", "mounting_3sigma_deg")),
+    Term({"tc_bias": "m/s^2/K"}, "temperature", "tc_bias",
+         _normal("temperature", "bias_mg_per_k", "bias_3sigma_mg_per_k")),
+    Term({"tc_scale": "1/K"}, "temperature", "tc_scale",
+         _normal("temperature", "scale_ppm_per_k", "scale_3sigma_ppm_per_k")),
+    Term({"n2": "m/s^2/sqrt(Hz) two-sided"}, "noise", None,
+         _fixed("noise", "density_ug", lambda n: noise.two_sided_density(n.density_ug, n.convention))),
+    Term({"gm_sigma": "m/s^2"}, "gauss_markov", None, _fixed("gauss_markov", "sigma_ug")),
+    Term({"gm_tau": "s"}, None, None, lambda spec, rng, k: (np.asarray(spec.gauss_markov.tau_s, dtype=float),)),
+    Term({"flicker_b": "m/s^2"}, "flicker", None, _fixed("flicker", "b_ug")),
+    Term({"rw_k": "m/s^2/sqrt(s)"}, "random_walk", None, _fixed("random_walk", "k_ug_rts")),
+    Term({"vib_psd": "(m/s^2)^2/Hz one-sided"}, "vibration", None, _fixed("vibration", "random_g2_hz")),
+    Term({"order_amp": "m/s^2"}, "vibration", None, _order_amp),
+    Term({"tc_bias2": "m/s^2/K^2"}, "temperature", "tc_bias2",
+         _normal("temperature", "bias2_mg_per_k2", "bias2_3sigma_mg_per_k2"), optional=True),
+    Term({"tc_scale2": "1/K^2"}, "temperature", "tc_scale2",
+         _normal("temperature", "scale2_ppm_per_k2", "scale2_3sigma_ppm_per_k2"), optional=True),
+    Term({"hyst": "m/s^2"}, "temperature", "hyst", _normal("temperature", "hysteresis_mg", "hysteresis_3sigma_mg"),
+         optional=True),
+    Term({"vre": "1/(m/s^2)"}, "rectification", "vre",
+         _normal("rectification", "vre_ug_per_g2", "vre_3sigma_ug_per_g2"), optional=True),
+    Term({"k_ip": "1/(m/s^2)"}, "scale", "k_ip", _normal("scale", "cross_ip_ug_per_g2", "cross_ip_3sigma_ug_per_g2"),
+         optional=True),
+    Term({"k_io": "1/(m/s^2)"}, "scale", "k_io", _normal("scale", "cross_io_ug_per_g2", "cross_io_3sigma_ug_per_g2"),
+         optional=True),
+    Term({"micro_amp": "m/s^2", "micro_freq": "rad/(m/s^2)", "micro_phase": "rad"}, "scale", "micro",
+         lambda spec, rng, k: _draw_micro(rng, spec), optional=True, shapes=_MICRO_SHAPES),
+)
+#: the realized arrays of a drive record, and those a drive written before them lacks (read as zeros)
+_UNIT_ARRAYS = tuple(k for t in TERMS for k in t.fields)
+_OPTIONAL_ARRAYS = tuple(k for t in TERMS if t.optional for k in t.fields)
 
 
 def _draw_micro(rng: np.random.Generator, spec: SensorSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -298,10 +369,10 @@ def _draw_micro(rng: np.random.Generator, spec: SensorSpec) -> tuple[np.ndarray,
     "Random features for large-scale kernel machines", NIPS 2007, Alg. 1: frequencies ``N(0, 1/l^2)``,
     phases uniform in [0, 2 pi)). Returns (amplitude (3,), frequencies (3, K), phases (3, K)), SI."""
     sc = spec.scale
-    ell = sc.micro_length_g * G0
+    ell = to_si(sc.micro_length_g, "g")
     freq = rng.standard_normal((3, MICRO_FEATURES)) / ell
     phase = rng.uniform(0.0, 2 * math.pi, (3, MICRO_FEATURES))
-    return np.asarray(sc.micro_rms_ug, dtype=float) * G0 * 1e-6, freq, phase
+    return to_si(np.asarray(sc.micro_rms_ug, dtype=float), "ug", stepwise=True), freq, phase
 
 
 def micro_nonlinearity(unit: SensorUnit, i: int, u: np.ndarray, derivative: bool = False) -> np.ndarray:
@@ -321,48 +392,63 @@ def micro_nonlinearity(unit: SensorUnit, i: int, u: np.ndarray, derivative: bool
 def power_up(unit: SensorUnit, rng: np.random.Generator) -> SensorUnit:
     """The same unit after another power-up: only the turn-on bias is redrawn."""
     s = unit.spec
-    turn = (rng.standard_normal(3) * np.asarray(s.bias.turn_on_mg) * G0 * 1e-3 if s.bias.enabled
+    r_turn = seeds.streams(rng, "power_up")("turn_on")
+    turn = (to_si(r_turn.standard_normal(3) * np.asarray(s.bias.turn_on_mg), "mg", stepwise=True) if s.bias.enabled
             else np.zeros(3))
     return dataclasses.replace(unit, turn_on=turn)
 
 
 def draw_gyro(spec: SensorSpec, rng: np.random.Generator) -> GyroUnit | None:
-    """Realize the part's gyroscope (``None`` when ``gyro.enabled`` is false); one child stream
-    per term, as :func:`draw_unit`. The turn-on bias is :func:`gyro_power_up`'s."""
-    g = spec.gyro
-    if not g.enabled:
+    """Realize the part's gyroscope (``None`` when ``gyro.enabled`` is false); one named stream
+    per term (``seeds.streams(rng, "gyro_unit")``), as :func:`draw_unit`. The turn-on bias is
+    :func:`gyro_power_up`'s."""
+    if not spec.gyro.enabled:
         return None
-    r_bias, r_scale, r_cross, r_gs, r_tcb, r_tcs, _r6, _r7 = rng.spawn(8)
-    deg = math.pi / 180
-    k = spread_k(spec)
+    return GyroUnit(**_realize(GYRO_TERMS, spec, seeds.streams(rng, "gyro_unit")))
+
+
+def _gyro_axes(spec, rng, k):
     cross = np.eye(3)
-    cross[~np.eye(3, dtype=bool)] += r_cross.standard_normal(6) * (g.cross_axis_3sigma_pct * 1e-2 / k)
-    return GyroUnit(
-        bias=_draw(r_bias, g.bias_dps, g.bias_3sigma_dps, k) * deg, turn_on=np.zeros(3),
-        scale=_draw(r_scale, g.scale_ppm, g.scale_3sigma_ppm, k) * 1e-6, cross=cross,
-        g_sens=_draw(r_gs, g.g_sens_dps_per_g, g.g_sens_3sigma_dps_per_g, k) * (deg / G0),
-        tc_bias=_draw(r_tcb, g.tc_bias_dps_per_k, g.tc_bias_3sigma_dps_per_k, k) * deg,
-        tc_scale=_draw(r_tcs, g.tc_scale_ppm_per_k, g.tc_scale_3sigma_ppm_per_k, k) * 1e-6,
-        n2=noise.two_sided_density(g.density_mdps, g.noise_convention) * deg * 1e-3,
-        flicker_b=np.asarray(g.flicker_b_dph, dtype=float) * (deg / 3600.0),
-        rw_k=np.asarray(g.rw_k_mdps_rts, dtype=float) * deg * 1e-3)
+    cross[~np.eye(3, dtype=bool)] += rng.standard_normal(6) * (to_si(spec.gyro.cross_axis_3sigma_pct, "%") / k)
+    return (cross,)
+
+
+#: every realized term of the gyroscope (:class:`GyroUnit`), as :data:`TERMS` (stream draw ``"gyro_unit"``;
+#: the whole gyro is switched by ``gyro.enabled``; the turn-on bias is drawn at power-up)
+GYRO_TERMS: tuple[Term, ...] = (
+    Term({"bias": "rad/s"}, "gyro", "bias", _normal("gyro", "bias_dps", "bias_3sigma_dps")),
+    Term({"turn_on": "rad/s"}, "gyro", None, lambda spec, rng, k: (np.zeros(3),)),
+    Term({"scale": "1"}, "gyro", "scale", _normal("gyro", "scale_ppm", "scale_3sigma_ppm")),
+    Term({"cross": "1"}, "gyro", "cross", _gyro_axes, shapes={"cross": (3, 3)}),
+    Term({"g_sens": "rad/s/(m/s^2)"}, "gyro", "g_sens", _normal("gyro", "g_sens_dps_per_g", "g_sens_3sigma_dps_per_g")),
+    Term({"tc_bias": "rad/s/K"}, "gyro", "tc_bias", _normal("gyro", "tc_bias_dps_per_k", "tc_bias_3sigma_dps_per_k")),
+    Term({"tc_scale": "1/K"}, "gyro", "tc_scale", _normal("gyro", "tc_scale_ppm_per_k", "tc_scale_3sigma_ppm_per_k")),
+    Term({"n2": "rad/s/sqrt(Hz) two-sided"}, "gyro", None,
+         _fixed("gyro", "density_mdps", lambda g: noise.two_sided_density(g.density_mdps, g.noise_convention))),
+    Term({"flicker_b": "rad/s"}, "gyro", None,
+         _fixed("gyro", "flicker_b_dph", lambda g: np.asarray(g.flicker_b_dph, dtype=float))),
+    Term({"rw_k": "rad/s/sqrt(s)"}, "gyro", None,
+         _fixed("gyro", "rw_k_mdps_rts", lambda g: np.asarray(g.rw_k_mdps_rts, dtype=float))),
+)
+_GYRO_ARRAYS = tuple(k for t in GYRO_TERMS for k in t.fields)
 
 
 def gyro_power_up(gyro: GyroUnit, spec: SensorSpec, rng: np.random.Generator) -> GyroUnit:
     """The same gyro after another power-up: only its turn-on bias is redrawn."""
-    turn = rng.standard_normal(3) * np.asarray(spec.gyro.turn_on_dps) * (math.pi / 180)
+    r_turn = seeds.streams(rng, "gyro_power_up")("turn_on")
+    turn = to_si(r_turn.standard_normal(3) * np.asarray(spec.gyro.turn_on_dps), "dps")
     return dataclasses.replace(gyro, turn_on=turn)
 
 
 def draw_temp_sensor(spec: SensorSpec, rng: np.random.Generator) -> float:
     """The unit's temperature-sensor offset (degC): ``N(offset_c, (offset_3sigma_c / 3)^2)``, the
     datasheet's +- limit read as 3 sigma like every ``*_3sigma`` spread; 0 when ``temp_sensor`` is
-    off. One child stream per term (as :func:`draw_unit`), the spare ones for terms to come."""
+    off. One named stream per term (``seeds.streams(rng, "temp_sensor_unit")``, as :func:`draw_unit`)."""
     ts = spec.temp_sensor
-    r_off, _r1, _r2, _r3 = rng.spawn(4)
+    st = seeds.streams(rng, "temp_sensor_unit")
     if not ts.enabled:
         return 0.0
-    return float(ts.offset_c + r_off.standard_normal() * (ts.offset_3sigma_c / spread_k(spec)))
+    return float(ts.offset_c + st("offset").standard_normal() * (ts.offset_3sigma_c / spread_k(spec)))
 
 
 def unit_for(spec: SensorSpec, unit_seed: int, power_up_index: int) -> SensorUnit:

@@ -8,9 +8,10 @@ The Python API behind ``accelcal stress`` (a notebook calls it the same way)::
     stress.write_report("out/sweep")                             # summary.md + PNGs
     stress.summary("out/sweep")                                  # the --json object
 
-Modules: :mod:`.spec` (the spec dataclass, parsing, validation), :mod:`.grid`
-(cells and their stable ids), :mod:`.store` (``sweep.json`` + ``results.jsonl``),
-:mod:`.run` (backends, the sweep loop), :mod:`.report` (table, plots, summary.md),
+Modules: :mod:`.spec` (spec files; re-exports :mod:`.spec_types`, the spec dataclass and its hash, and
+:mod:`.spec_parse`, parsing and validation), :mod:`.grid` (cells and their stable ids), :mod:`.store`
+(``sweep.json`` + ``results.jsonl``), :mod:`.run` (backends, the sweep loop; its local backend is the
+campaigns' pool, :mod:`accelcal.evaluate.pool`), :mod:`.report` (table, plots, summary.md),
 :mod:`.calib_eval` (the real evaluator: drive pipeline + calibrator),
 :mod:`.synthetic` (a closed-form stand-in to test the machinery) and :mod:`.worst` (the
 finished cells and the worst one's drive and model, for ``accelcal view DIR``; not imported

@@ -43,7 +43,7 @@ from pathlib import Path
 import torch
 
 # Not used here: generate_drive imports them inside a function, and a worker imports them once,
-# with this module, so that the first cell's sim_s does not carry scipy.signal (0.73 s).
+# with this module, so that the first cell's sim_s does not carry scipy.signal (1.0 s of CPU).
 import accelcal.sim.sensor.chain  # noqa: F401
 import accelcal.sim.sensor.thermal  # noqa: F401
 from accelcal.core.cache import Cache

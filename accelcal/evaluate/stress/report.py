@@ -280,7 +280,7 @@ def markdown(meta: dict, records: list[dict], plots: list[str]) -> str:
 
 # -- plots ------------------------------------------------------------------------------
 def _pyplot():
-    import matplotlib  # 0.38 s at start-up; only the report's plots need it
+    import matplotlib  # 0.24 s CPU at start-up; only the report's plots need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

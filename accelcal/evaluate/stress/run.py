@@ -4,8 +4,8 @@ Backends (same cells, same records, same numbers):
 
 * ``local`` -- a ``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes
   (``workers=1`` is the serial reference: one worker process, the same environment as
-  the parallel case), forked from a fork server that imported torch, MuJoCo and
-  highway-env once (:func:`pool_context`; ``spawn`` where there is no fork server);
+  the parallel case): :class:`accelcal.evaluate.pool.WorkerPool`, forked from a fork server that
+  imported torch, MuJoCo and highway-env once (``spawn`` where there is no fork server);
 * ``ray`` -- every cell a Ray task (``num_cpus=1``), on a local Ray started here
   with ``num_cpus=workers`` or on the cluster at ``ray_address``; ``ray`` is the
   optional extra ``pip install 'accelcal[ray]'`` and imported only when chosen.
@@ -49,12 +49,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import importlib
-import ctypes
-import multiprocessing as mp
-import signal
-import threading
 import os
-import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -64,14 +59,13 @@ from typing import Callable
 from accelcal.core.version import __version__
 from accelcal.core.errors import BadInput
 from accelcal.core.progress import log as _log
+from accelcal.evaluate.pool import THREAD_ENV, WorkerPool
 from accelcal.evaluate.stress.grid import Cell, drive_keys, expand
 from accelcal.evaluate.stress.progress import Progress, resolve_mode
 from accelcal.evaluate.stress.spec import EVALUATORS, SweepSpec
 from accelcal.evaluate.stress.store import ResultStore
 
 BACKENDS = ("local", "ray", "inline")
-THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-              "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
 ROW_KEYS = ("axis", "rmse", "raw_rmse", "reduction_pct", "floor_static", "floor_filtered", "max_error", "iterations",
             "seconds", "stop_reason", "scored_against", "out_of_envelope_pct", "truth_rms", "noise_rms", "unexcited",
             "sigma_mean", "coverage_2sigma", "floor_blind", "raw_beats_floor_blind", "online", "beats_floor")
@@ -93,89 +87,12 @@ def load_evaluator(name: str, source: str = "spec"):
     return mod
 
 
-#: how often a worker checks that the sweep that started it is still there (s)
-PARENT_POLL_S = 0.5
-
-#: what every pool worker imports before its first task (the calibration, the simulator, the sweeps'
-#: evaluator): 4-5 s per process on these cores (torch 2.1 s, scipy.signal 1.2 s, highway-env 1.7 s).
-#: The fork server imports them once; each worker is then a fork of it, ready in milliseconds.
-WORKER_PRELOAD = ("accelcal.calib.api", "accelcal.sim.pipeline", "accelcal.evaluate.stress.calib_eval")
-
-
-def pool_context():
-    """The pools' start method: ``forkserver`` with :data:`WORKER_PRELOAD` imported in the server.
-
-    Not ``fork``: the caller may hold threads (torch, a progress bar) and a fork copies their locks
-    mid-use. The fork server is a fresh single-threaded process started from this one's ``__main__``,
-    as ``spawn`` would start each worker, and lives as long as this process (it exits when this
-    process's end of its pipe closes), so a second pool in the same run forks from the same warm server.
-    A worker's environment is this process's at the pool's start, passed by :func:`_worker_init`, not
-    the server's. ``spawn`` where the platform has no fork server (Windows)."""
-    if "forkserver" not in mp.get_all_start_methods():
-        return mp.get_context("spawn")
-    ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["__main__", *WORKER_PRELOAD])
-    return ctx
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:     # someone else's process now holds the number
-        return False
-    return True
-
-
-def die_with_parent(parent: int) -> None:
-    """End this process when ``parent`` (the sweep) ends, however it ends (``kill -9`` included, where
-    no handler of the parent runs). A worker's own parent is the fork server (:func:`pool_context`), or
-    ``parent`` itself under ``spawn``; the fork server exits when ``parent`` does. On Linux the kernel
-    sends SIGKILL at the direct parent's death (prctl(2) PR_SET_PDEATHSIG); everywhere a daemon thread
-    also sees the process reparented (``os.getppid()`` changes) or ``parent`` gone within
-    :data:`PARENT_POLL_S` and exits. Without this a killed sweep left its workers (about 400 MB each)
-    and the resource tracker alive for good."""
-    if sys.platform.startswith("linux"):
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)   # PR_SET_PDEATHSIG = 1
-        except (OSError, AttributeError):
-            pass
-    lifeline = os.getppid()
-    if not _alive(parent) or not _alive(lifeline) or lifeline == 1:   # gone before the signal was armed
-        os._exit(1)
-
-    def watch():
-        while os.getppid() == lifeline and _alive(parent):
-            time.sleep(PARENT_POLL_S)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="accelcal-parent-watch", daemon=True).start()
-
-
-def _worker_init(evaluator: str | None = None, parent: int | None = None, environ: dict | None = None) -> None:
-    """Pool worker start-up: tied to the sweep's life (:func:`die_with_parent`), the sweep's environment
-    (``environ``: the cache folder a test or user set after the fork server started), one BLAS/OpenMP
-    thread, one torch thread, and the evaluator's imports (``warm_up()``), so a worker's one-off
-    start-up cost lands on no cell."""
-    if parent is not None:
-        die_with_parent(parent)
-    if environ is not None:
-        os.environ.clear()
-        os.environ.update(environ)
-    os.environ.update(THREAD_ENV)
-    if evaluator is not None:
-        warm = getattr(load_evaluator(evaluator), "warm_up", None)
-        if callable(warm):
-            warm()
-    torch = sys.modules.get("torch")
-    if torch is not None:
-        torch.set_num_threads(1)
-
-
-def _hello(delay_s: float) -> int:
-    time.sleep(delay_s)
-    return os.getpid()
+def _warm_up(evaluator: str) -> None:
+    """A local pool worker's start-up (:func:`accelcal.evaluate.pool.worker_init`): the evaluator's imports
+    (``warm_up()``), so a worker's one-off start-up cost lands on no cell."""
+    warm = getattr(load_evaluator(evaluator), "warm_up", None)
+    if callable(warm):
+        warm()
 
 
 def _clean(x):
@@ -233,22 +150,6 @@ def build(task: dict) -> dict:
 
 
 # -- backends ---------------------------------------------------------------------------
-@contextlib.contextmanager
-def _worker_environment():
-    """The environment a pool starts with (the fork server's, when this starts it; every worker's,
-    through :func:`_worker_init`): one BLAS/OpenMP thread each."""
-    saved = {k: os.environ.get(k) for k in THREAD_ENV}
-    os.environ.update(THREAD_ENV)
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
 class _Inline:
     def map(self, fn, tasks):
         for t in tasks:
@@ -259,25 +160,14 @@ class _Inline:
 
 
 class _Local:
+    """The local backend: a :class:`accelcal.evaluate.pool.WorkerPool` whose fork server also imports
+    the evaluator and whose workers run its ``warm_up()``; results as the cells finish."""
+
     def __init__(self, workers: int, evaluator: str | None = None):
-        self._env = _worker_environment()
-        self._env.__enter__()
-        self.pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=pool_context(), initializer=_worker_init,
-                                           initargs=(evaluator, os.getpid(), dict(os.environ)))
-        self._wait_for_workers(workers)
-
-    def _wait_for_workers(self, workers: int, tries: int = 50) -> None:
-        """Return once every worker has started and run its initializer.
-
-        The pool starts children on demand, and the first pool of a run waits seconds for its fork
-        server to import torch/MuJoCo/highway-env (each ``spawn`` worker imports them itself); without
-        this the first cells of a short sweep run on fewer workers than asked.
-        """
-        seen: set[int] = set()
-        for _ in range(tries):
-            seen |= {f.result() for f in [self.pool.submit(_hello, 0.02) for _ in range(workers)]}
-            if len(seen) >= workers:
-                return
+        modname = EVALUATORS.get(evaluator, evaluator) if evaluator is not None else None
+        self.pool = WorkerPool(workers, preload=(modname,) if modname else (),
+                               setup=_warm_up if evaluator is not None else None,
+                               setup_args=(evaluator,) if evaluator is not None else ())
 
     def map(self, fn, tasks):
         futures = {self.pool.submit(fn, t): t for t in tasks}
@@ -294,15 +184,7 @@ class _Local:
                 f.cancel()
 
     def close(self):
-        try:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-        finally:
-            self._env.__exit__(None, None, None)
-
-
-#: the sweeps' local pool (forked from a warm fork server, one BLAS/torch thread per worker), for the other campaigns that fan out
-#: (``accelcal demo``): ``LocalPool(workers).pool`` is its ``ProcessPoolExecutor``
-LocalPool = _Local
+        self.pool.close()
 
 
 def import_ray():

@@ -32,6 +32,11 @@ KNOWN_SENSORS = ("automotive", "consumer", "tactical")
 _TRAINER_GAIN = {"lm": 0.9, "gn": 0.8, "gd": 0.5, "adam": 0.7, "linear": 0.6, "none": 0.0}
 DEFAULT_GAIN = 0.5
 _SENSOR_NOISE = {"automotive": 100.0, "consumer": 250.0, "tactical": 40.0}
+#: the swept sensor keys the made-up metrics follow: white-noise density and bias instability B, keys of
+#: the sensor schema (accelcal.sim.sensor.spec), so a sweep of the real evaluator moves the same terms
+NOISE_KEY, INSTABILITY_KEY = "noise.density_ug", "flicker.b_ug"
+#: bias instability of a cell that does not sweep it (ug)
+DEFAULT_INSTABILITY_UG = 20.0
 
 
 def check(spec) -> None:
@@ -66,8 +71,8 @@ def evaluate(task: dict) -> dict:
     t0 = time.perf_counter()
     time.sleep(float(opts.get("sleep_s", 0.0)))
     params = cell["params"]
-    noise = float(params.get("noise.density_ug", _SENSOR_NOISE.get(cell["sensor"], 100.0)))
-    bias = float(params.get("bias.instability_ug", 20.0))
+    noise = float(params.get(NOISE_KEY, _SENSOR_NOISE.get(cell["sensor"], 100.0)))
+    bias = float(params.get(INSTABILITY_KEY, DEFAULT_INSTABILITY_UG))
     gain = _TRAINER_GAIN.get(cell["trainer"], DEFAULT_GAIN)
     rows = []
     for axis in settings["axes"]:

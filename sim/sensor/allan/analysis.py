@@ -211,7 +211,7 @@ def plot(analyses: dict[str, AxisAnalysis], path, title: str = "", confidence: f
     """Allan deviation per axis in ug: the estimate with its confidence band, the theoretical
     curve of the configured model (simulated units), and the configured (or, for a recording,
     the estimated) N/B/K lines -- the B line is drawn where 1/f noise puts it, at 0.664 B."""
-    import matplotlib  # 0.38 s at start-up, only needed with --plot
+    import matplotlib  # 0.24 s CPU at start-up, only needed with --plot
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -1,0 +1,56 @@
+"""Stage 2 of ``calibrate``: one trainer fitted on the shared context, then what every fitted map gets
+beside its parameters: the sample rate it refuses other data at, a plain network's continuation beyond
+the envelope, the offset-only axes, and its per-drive offsets (:mod:`accelcal.calib.drive_offsets`).
+What a map can take is asked of its kind (:mod:`accelcal.calib.kinds`)."""
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from accelcal.calib import drive_offsets as _offsets
+from accelcal.calib import uncertainty
+from accelcal.calib.model import CalibrationModel
+from accelcal.calib.protocol import RATE_RTOL
+from accelcal.calib.stages.prepare import Prepared
+from accelcal.calib.stop_reasons import STOP_REASONS
+from accelcal.calib.trainer import Trainer
+
+
+def fit(trainer: Trainer, prep: Prepared) -> tuple[CalibrationModel, float]:
+    """The trainer's model, finished, and the trainer's own wall time (s)."""
+    ctx = prep.ctx
+    t0 = time.perf_counter()
+    model = trainer.fit(replace(ctx, trainer=trainer.name), prep.trainer_options[trainer.name])
+    seconds = time.perf_counter() - t0
+    if model.stop_reason not in STOP_REASONS:
+        raise RuntimeError(f"trainer {trainer.name!r} stopped for {model.stop_reason!r}, which is not in "
+                           "accelcal.calib.stop_reasons.STOP_REASONS")
+    model.sample_rate_hz = prep.rate
+    # the nominal rate (a recording's 1 / median step, or its --resample rate) and the tolerance
+    # within which data of another rate is accepted (accelcal.calib.protocol.RATE_RTOL)
+    model.info["sample_rate_rtol"] = RATE_RTOL
+    if model.map.wants_extension(model):
+        model.extension = prep.extension
+    if model.calibrates:
+        model.offset_only = prep.offsets
+        model.offset_temp = prep.offset_temp if model.map.reads_features else None
+        if ctx.groups is not None:
+            _fit_offsets(model, prep)
+    return model, seconds
+
+
+def _fit_offsets(model: CalibrationModel, prep: Prepared) -> None:
+    """The fitted per-drive offsets of ``model`` from its training residuals; the map's constant moves to
+    their equal-weight gauge (:func:`accelcal.calib.drive_offsets.offsets`); ``info["drive_offsets"]``."""
+    ctx, blocks, train, axes = prep.ctx, prep.blocks, prep.train, prep.opts.axes
+    parts = [p for p in blocks.train_parts if len(p.t)]
+    X = np.concatenate([model.inputs(train[p.drive])[p.rows] for p in parts], axis=0)
+    fit = _offsets.offsets(blocks.tr["T"] - model.predict_inputs(X), ctx.groups)
+    fit = _offsets.with_map_part(fit, uncertainty.offset_map_var(model, X, ctx.groups,
+                                                                 fit.within * np.sqrt(fit.inflation), ctx.raw3))
+    model.shift_output(fit.shift)
+    if model.offset_only:     # y = raw - offset there: its constant is the offset
+        model.offset_only = {a: v - float(fit.shift[axes.index(a)]) for a, v in model.offset_only.items()}
+    model.info["drive_offsets"] = _offsets.summary(fit, train, blocks.train_parts, axes)
