@@ -15,6 +15,7 @@ import torch
 from accelcal.evaluate import ladder
 from accelcal.evaluate import pool as pool_mod
 from accelcal.evaluate.pool import THREAD_ENV, WorkerPool
+from test_ladder import SMALL
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -82,23 +83,9 @@ def test_no_top_level_evaluate_module_imports_the_stress_room():
     assert not bad, bad
 
 
-TINY = '''kind = "ladder"
-name = "tiny-pool"
-sensor = "adxl355"
-vary = "scale.quadratic_pct_fs"
-rungs = [0.0, 4.0]
-train = ["slalom", "accel-brake"]
-test = "slalom"
-seeds = 2
-hidden = 3
-axes = "y"
-ratio_axis = "y"
-duration = 12.0
-
-[base]
-"scale.quadratic_3sigma_pct_fs" = 0.0
-"scale.cubic_3sigma_pct_fs" = 0.0
-'''
+# the ladder test's small spec, shorter drives (this test runs it twice)
+TINY = SMALL.replace('name = "tiny"', 'name = "tiny-pool"').replace("duration = 20.0", "duration = 12.0")
+assert TINY != SMALL
 
 
 def test_the_ladder_on_the_pool_gives_the_serial_numbers(tmp_path):
