@@ -9,7 +9,9 @@ Every subcommand lives in ``accelcal/commands/<name>.py`` and exposes
 
 Conventions (README, "A tour of the CLI"): ``--json`` prints exactly one JSON object on stdout,
 logs and progress go to stderr; exit 0 success, 2 bad input (one-line message,
-no traceback), 1 internal error.
+no traceback), 1 internal error, 130 interrupted. Every subcommand takes ``--force``: without it no
+existing file is replaced (accelcal/core/outputs.py), and a command that does not finish leaves none
+of its outputs.
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ import sys
 import traceback
 
 from accelcal import __version__
-from accelcal.core import progress
+from accelcal.core import outputs, progress
 from accelcal.core.errors import BadInput
 
 COMMANDS = ("demo", "drive", "calibrate", "apply", "paper", "allan", "stress", "view",
@@ -73,6 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
         flags = {o for a in p._actions for o in a.option_strings}
         if "--quiet" not in flags:   # stress has its own, with per-cell progress lines
             p.add_argument("--quiet", action="store_true", help="no progress bars or progress lines on stderr")
+        if "--force" not in flags:   # the one output rule (accelcal/core/outputs.py): view and ladder say more
+            p.add_argument("--force", action="store_true",
+                           help="replace an existing output file (without it an existing file is never replaced)")
         if "--progress" not in flags:
             p.add_argument("--progress", choices=progress.MODES, default="auto",
                            help="progress bars: on a terminal (auto, default), always (bar) or never (off)")
@@ -125,7 +130,10 @@ def main(argv: list[str] | None = None) -> int:
     before = os.environ.get(progress.ENV)
     os.environ[progress.ENV] = wanted if wanted in progress.MODES else "auto"
     try:
-        result = mod.run(args)
+        # a command's outputs are all or nothing: one that does not finish (Ctrl-C, an error) takes
+        # back every file it wrote or replaced (accelcal/core/outputs.py)
+        with outputs.all_or_nothing():
+            result = mod.run(args)
     except BadInput as exc:
         return fail(2, f"accelcal {args.command}: error: {exc}", field=exc.field, source=exc.source)
     except KeyboardInterrupt:

@@ -104,12 +104,16 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
     return report(prep, rows, models, predictions, found, t_start)
 
 
-def apply(model: CalibrationModel, drive, online: str = "none", gravity: float = STANDARD_GRAVITY) -> dict[str, np.ndarray]:
+def apply(model: CalibrationModel, drive, online: str = "none", gravity: float = STANDARD_GRAVITY,
+          allow_other_unit: bool = False) -> dict[str, np.ndarray]:
     """Run ``model`` on ``drive``: columns ``t``, ``a_cal_<axis>`` and, for a model with uncertainty,
     ``a_cal_<axis>_std`` (the per-sample predictive std, :mod:`accelcal.calib.uncertainty`) (for
     ``accelcal apply``). With ``online`` (:mod:`accelcal.calib.online`) the output is corrected by the
     causal estimate of the drive's power-up offset, which ``bias_est_<axis>`` and
-    ``bias_est_<axis>_std`` hold per row."""
+    ``bias_est_<axis>_std`` hold per row. A drive of another sensor unit than the model's training
+    drives is refused unless ``allow_other_unit`` (:meth:`CalibrationModel.check_unit`), as
+    ``calibrate`` refuses such a test drive."""
+    model.check_unit(drive, allow_other_unit)
     y, std = model.predict_with_std(drive)
     if _online.check_method(online) != "none":
         res = _online.correct_model(online, model, y, std, [(drive, slice(None))], gravity)

@@ -30,7 +30,7 @@ from accelcal.core.vocab import AXES, TIMINGS
 
 from accelcal.calib.features import FeatureSpec, MinMax, resolve
 from accelcal.calib.kinds import KINDS as _KINDS, Kind
-from accelcal.calib.protocol import drive_name, rates_differ, sample_rate
+from accelcal.calib.protocol import drive_name, rates_differ, sample_rate, unit_of
 
 FORMAT = "accelcal-model"
 FORMAT_VERSION = 1
@@ -100,6 +100,25 @@ class CalibrationModel:
         was trained on the instantaneous one."""
         t = (self.info.get("truth") or {}).get("timing")
         return t if t in TIMINGS else "instant"
+
+    @property
+    def units(self) -> list[tuple[str, int]] | None:
+        """The sensor units it was trained on, (sensor name, unit seed) (``info["units"]``, which
+        ``accelcal calibrate --save`` stamps; [] for recordings that do not say); None for a file
+        without the stamp (saved before issue 40, or by the API), whose unit cannot be checked."""
+        units = self.info.get("units")
+        return None if units is None else [(str(n), int(s)) for n, s in units]
+
+    def check_unit(self, drive, allow_other_unit: bool = False) -> None:
+        """BadInput naming the data file and both units when ``drive`` is of another unit than the
+        training drives (a calibration is of one unit), unless allowed; recordings that do not say
+        their unit, and models that do not record theirs (:attr:`units` None or []), are not checked."""
+        have, unit = self.units, unit_of(drive)
+        if allow_other_unit or not have or unit is None or unit in have:
+            return
+        trained = ", ".join(f"{n} unit {u}" for n, u in have)
+        raise BadInput(f"the data is from {unit[0]} unit {unit[1]}, the model was trained on {trained}: a calibration "
+                       "is of one unit (pass --allow-other-unit to apply it anyway)", source=drive_name(drive, 0))
 
     # -- prediction ----------------------------------------------------------
     def check_rate(self, drive) -> None:
@@ -283,6 +302,11 @@ class CalibrationModel:
             if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not np.isfinite(rate) or rate <= 0:
                 raise BadInput(f"'sample_rate_hz' is {rate!r}, expected a positive number", source=where)
             model.sample_rate_hz = float(rate)
+        units = model.info.get("units")
+        if units is not None and not (isinstance(units, list) and all(
+                isinstance(u, list) and len(u) == 2 and isinstance(u[0], str) and isinstance(u[1], int)
+                and not isinstance(u[1], bool) for u in units)):
+            raise BadInput(f"'info.units' is {units!r}, expected a list of [sensor name, unit seed]", source=where)
         model.offset_only = _offset_only(meta.get("offset_only"), m_axes, where)
         model.offset_temp = _offset_temp(meta.get("offset_temp"), model.offset_only, where)
         model.map.check_loaded(model, arrays, where)

@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 
 from accelcal.core.atomic import atomic_path
+from accelcal.calib.plot_style import (FLOOR, NEGLIGIBLE, RAW, TRUTH, legend_beside, log_positive, overlap_widths,
+                                       palette, rolling_rmse, window_samples)
 
 
 def _pyplot():
@@ -46,64 +48,115 @@ def rmse_unit(model) -> str:
 
 
 def plot_report(report, path, *, max_points: int = 4000, summary_rows=None) -> None:
-    """Test-set outputs vs truth per axis, plus the RMSE-vs-iteration curves of the networks.
-
-    ``summary_rows``: rows over repeats (:func:`accelcal.evaluate.repeat.aggregate`: ``rmse_mean``,
-    ``rmse_ci95``, ``unexcited``); given, a panel of the RMSE per trainer and axis with its 95 % CI
-    (error bars) is added, unexcited axes hatched."""
+    """Write :func:`report_figure` to ``path`` (atomic)."""
     plt = _pyplot()
-    axes = report.axes
-    nets = [k for k, m in report.models.items() if m.is_network]
-    nrows = len(axes) + (1 if nets else 0) + (1 if summary_rows else 0)
-    fig, ax = plt.subplots(nrows, 1, figsize=(10, 2.6 * nrows), squeeze=False)
-    t = report.test["t"]
-    step = max(1, len(t) // max_points)
-    for k, a in enumerate(axes):
-        h = ax[k, 0]
-        h.plot(t[::step], report.test["raw"][::step, k], color="0.7", lw=0.8, label="raw")
-        h.plot(t[::step], report.test["truth"][::step, k], color="k", lw=1.0,
-               label=f"truth ({report.info.get('scored_against')})")
-        for name, pred in report.test["predictions"].items():
-            if not report.models[name].calibrates:   # the raw output is drawn already
-                continue
-            h.plot(t[::step], pred[::step, k], lw=0.8, label=name)
-        h.set_ylabel(f"{a} [m/s^2]")
-        h.legend(loc="upper right", fontsize=7, ncol=6)
-    ax[len(axes) - 1, 0].set_xlabel("t [s] (test rows)")
-    row = len(axes)
-    if summary_rows:
-        _summary_panel(ax[row, 0], summary_rows, axes)
-        row += 1
-    if nets:
-        h = ax[row, 0]
-        for name in nets:
-            it, tr, va = rmse_curve(report.models[name])
-            h.plot(np.maximum(it, 0.5), tr, label=f"{name} train")
-            if va is not None:
-                h.plot(np.maximum(it, 0.5), va, ls="--", label=f"{name} val")
-        h.set_xscale("log")
-        h.set_yscale("log")
-        h.set_xlabel("iteration")
-        h.set_ylabel(f"training RMSE [{rmse_unit(report.models[nets[0]])}]", fontsize=8)
-        h.legend(fontsize=7, ncol=4)
-    fig.suptitle(f"calibration, reference {report.reference}, features {report.feature_spec.get('name')}, "
-                 f"scored against {report.info.get('scored_against')}")
-    fig.tight_layout()
+    fig = report_figure(report, max_points=max_points, summary_rows=summary_rows)
     _save(fig, path)
     plt.close(fig)
 
 
-def _summary_panel(h, rows, axes) -> None:
-    """Grouped bars: RMSE mean per trainer (groups) and axis (bars), 95 % CI as error bars."""
+def report_figure(report, *, max_points: int = 4000, summary_rows=None):
+    """Per axis, the test-set outputs vs truth and under them each trainer's rolling RMSE against
+    the truth (the outputs overlap within a line width; their errors do not), plus the
+    RMSE-vs-iteration curves of the networks. One colour per trainer throughout; legends beside
+    the panels, never on the data.
+
+    ``summary_rows``: rows over repeats (:func:`accelcal.evaluate.repeat.aggregate`: ``rmse_mean``,
+    ``rmse_ci95``, ``unexcited``); given, a panel of the RMSE per trainer and axis with its 95 % CI
+    (error bars) is added, unexcited axes hatched. Returns the Figure (unsaved)."""
+    plt = _pyplot()
+    axes = report.axes
+    # a closed-form network (fir) records no iterations: no curve to draw, the title names it
+    nets = [k for k, m in report.models.items() if m.is_network and m.record]
+    closed = [k for k, m in report.models.items() if m.is_network and not m.record]
+    shown = [n for n in report.test["predictions"] if report.models[n].calibrates]  # raw is drawn already
+    names = list(dict.fromkeys(shown + nets + [r["trainer"] for r in (summary_rows or [])]))
+    colour = dict(zip(names, palette(len(names) + len(axes))))
+    heights = [2.0, 1.3] * len(axes) + ([2.0] if summary_rows else []) + ([1.8] if nets else [])
+    fig, ax = plt.subplots(len(heights), 1, figsize=(11, 1.45 * sum(heights) + 0.6), squeeze=False,
+                           gridspec_kw={"height_ratios": heights}, layout="constrained")
+    ax = ax[:, 0]
+    t = report.test["t"]
+    step = max(1, len(t) // max_points)
+    win = window_samples(t, 1.0)
+    truth_all = report.test["truth"]
+    width = overlap_widths(names)
+    for k, a in enumerate(axes):
+        h, e = ax[2 * k], ax[2 * k + 1]
+        h.set_label(f"signal {a}")
+        e.set_label(f"error {a}")       # how a caller (tests/test_plots.py) finds the error panels
+        h.plot(t[::step], report.test["raw"][::step, k], color=RAW, lw=0.8, label="raw (uncalibrated)")
+        h.plot(t[::step], truth_all[::step, k], color=TRUTH, lw=1.0,
+               label=f"truth ({report.info.get('scored_against')})")
+        for name in shown:
+            pred = report.test["predictions"][name]
+            h.plot(t[::step], pred[::step, k], color=colour[name], lw=width[name], label=name)
+            rm = _row_value(report, name, a, "rmse")
+            e.plot(t[::step], rolling_rmse(pred[:, k] - truth_all[:, k], win)[::step], color=colour[name],
+                   lw=width[name], label=f"{name}: test RMSE {rm:.3g}" if rm is not None else name)
+        fl = _row_value(report, shown[0], a, "floor_filtered") if shown else None
+        if fl and fl > NEGLIGIBLE:     # below it the floor measures a truth that does not move
+            e.axhline(fl, color=FLOOR, ls="-.", lw=1.0, label=f"floor_filtered {fl:.3g} (true parameters)")
+        h.set_ylabel(f"{a} [m/s^2]")
+        h.set_title(f"{a}: outputs and truth on the test rows", fontsize=9, loc="left")
+        h.tick_params(labelbottom=False)
+        legend_beside(h)
+        e.sharex(h)
+        e.set_ylabel(f"RMSE {a} [m/s^2]", fontsize=8)
+        e.set_title(f"{a}: each output minus truth, RMS over {win * float(np.median(np.diff(t))):.2g} s "
+                    f"(log scale; lower is better)", fontsize=9, loc="left")
+        if e.lines:
+            log_positive(e, [ln.get_ydata() for ln in e.lines])
+            legend_beside(e)
+    ax[2 * len(axes) - 1].set_xlabel("t [s] (test rows)")
+    row = 2 * len(axes)
+    if summary_rows:
+        _summary_panel(ax[row], summary_rows, axes, colour)
+        row += 1
+    if nets:
+        h = ax[row]
+        for name in nets:
+            it, tr, va = rmse_curve(report.models[name])
+            # a fit stopped after an epoch or two: markers, or a point would not show at all
+            mk = "o" if len(it) <= 3 else None
+            h.plot(np.maximum(it, 0.5), tr, color=colour[name], lw=width[name], marker=mk,
+                   label=f"{name} training")
+            if va is not None:
+                h.plot(np.maximum(it, 0.5), va, color=colour[name], lw=width[name], ls="--", marker=mk and "s",
+                       mfc="none", label=f"{name} validation")
+        h.set_xscale("log")
+        h.set_yscale("log")
+        h.set_xlabel("iteration (0 drawn at 0.5)")
+        h.set_ylabel(f"RMSE [{rmse_unit(report.models[nets[0]])}]", fontsize=8)
+        h.set_title("network training curves: solid training, dashed validation"
+                    + (f" ({', '.join(closed)}: closed form, no curve)" if closed else ""), fontsize=9, loc="left")
+        legend_beside(h)
+    fig.suptitle(f"calibration, reference {report.reference}, features {report.feature_spec.get('name')}, "
+                 f"scored against {report.info.get('scored_against')}")
+    return fig
+
+
+def _row_value(report, trainer, axis, key):
+    for r in report.rows:
+        if r.get("trainer") == trainer and r.get("axis") == axis:
+            return r.get(key)
+    return None
+
+
+def _summary_panel(h, rows, axes, colour) -> None:
+    """Grouped bars: RMSE mean per trainer (groups) and axis (bars), 95 % CI as error bars; one
+    colour per axis, none of them a trainer's colour elsewhere in the figure."""
     trainers = list(dict.fromkeys(r["trainer"] for r in rows))
     by = {(r["trainer"], r["axis"]): r for r in rows}
     width = 0.8 / max(1, len(axes))
     x = np.arange(len(trainers))
+    edge = palette(len(colour) + len(axes))[len(colour):]    # one colour per axis, none a trainer's
     for k, a in enumerate(axes):
         got = [by.get((t, a), {}) for t in trainers]
         mean = np.array([np.nan if g.get("rmse_mean") is None else g["rmse_mean"] for g in got])
         ci = np.array([0.0 if g.get("rmse_ci95") is None else g["rmse_ci95"] for g in got])
-        bars = h.bar(x + (k - (len(axes) - 1) / 2) * width, mean, width, yerr=ci, capsize=2, label=a)
+        bars = h.bar(x + (k - (len(axes) - 1) / 2) * width, mean, width, yerr=ci, capsize=2, label=f"axis {a}",
+                     color=edge[k], edgecolor="black", lw=0.5)
         for b, g in zip(bars, got):
             if g.get("unexcited"):
                 b.set_hatch("//")
@@ -111,8 +164,8 @@ def _summary_panel(h, rows, axes) -> None:
     h.set_yscale("log")
     n = max((r.get("n") or 0 for r in rows), default=0)
     h.set_ylabel("test RMSE [m/s^2]")
-    h.set_title(f"mean over {n} repeats, error bars 95 % CI (hatched: axis unexcited)", fontsize=9)
-    h.legend(fontsize=7, ncol=len(axes))
+    h.set_title(f"mean over {n} repeats, error bars 95 % CI (hatched: axis unexcited)", fontsize=9, loc="left")
+    legend_beside(h)
 
 
 def regression_fit(target: np.ndarray, output: np.ndarray) -> dict:

@@ -176,7 +176,7 @@ def check_columns(drive, columns, *, where: str) -> None:
         bad = ~np.isfinite(v.astype(np.float64))
         if bad.any():
             i = int(np.argmax(bad))
-            raise BadInput(f"column {c!r} has a non-finite value {v[i]!r} at row {i}", source=where,
+            raise BadInput(f"column {c!r} has a non-finite value {float(v[i])!r} at row {i}", source=where,
                            field=f"column {c!r}")
 
 

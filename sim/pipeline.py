@@ -188,14 +188,17 @@ def _file_hash(path: Path) -> str:
 #: The modules that turn a reference path into a truth: an edit of one invalidates cached truths.
 TRUTH_MODULES = ("accelcal.sim.vehicle.truth", "accelcal.sim.vehicle.car", "accelcal.sim.vehicle.control",
                  "accelcal.sim.vehicle.tyre", "accelcal.sim.path.spline", "accelcal.sim.path.reference",
-                 "accelcal.sim.path.road")
+                 "accelcal.sim.path.road", "accelcal.sim.vehicle.pose")
 
 
-def _truth_key(ref: ReferencePath, mode: str, physics_hz: float, veh) -> dict:
-    return {"what": "truth", "format": TRUTH_FORMAT, "reference": reference_hash(ref), "mode": mode,
-            "physics_hz": float(physics_hz), "model": veh.name, "model_sha256": _file_hash(veh.path),
-            "lever_arm": list(veh.config.lever_arm), "software_version": __version__,
-            "code": code_fingerprint(*TRUTH_MODULES)}
+def _truth_key(ref: ReferencePath, mode: str, physics_hz: float, veh, pose=None) -> dict:
+    key = {"what": "truth", "format": TRUTH_FORMAT, "reference": reference_hash(ref), "mode": mode,
+           "physics_hz": float(physics_hz), "model": veh.name, "model_sha256": _file_hash(veh.path),
+           "lever_arm": list(veh.config.lever_arm), "software_version": __version__,
+           "code": code_fingerprint(*TRUTH_MODULES)}
+    if pose is not None:  # a trajectory's height and tilt (only then: a scenario's key is unchanged)
+        key["pose"] = pose.sha256()
+    return key
 
 
 def drive_is_cheap(scenario: str, *, seed: int, duration: float | None, truth: str, cache,
@@ -216,15 +219,16 @@ def drive_is_cheap(scenario: str, *, seed: int, duration: float | None, truth: s
     return cache.has("truth", _truth_key(ref, truth, physics_hz, veh))
 
 
-def truth_for(ref: ReferencePath, mode: str, *, physics_hz: float = 1000.0, vehicle=None, cache=None):
-    """compute_truth, through the cache when one is given."""
+def truth_for(ref: ReferencePath, mode: str, *, physics_hz: float = 1000.0, vehicle=None, cache=None, pose=None):
+    """compute_truth, through the cache when one is given; ``pose``: a trajectory's
+    :class:`accelcal.sim.vehicle.pose.BodyPose` (kinematic truth), None for a level car."""
     veh = vehicle if isinstance(vehicle, _vehicle.Vehicle) else _vehicle.load(vehicle)
     if cache is None:
-        return _truth.compute_truth(ref, mode, physics_hz=physics_hz, vehicle=veh)
-    key = _truth_key(ref, mode, physics_hz, veh)
+        return _truth.compute_truth(ref, mode, physics_hz=physics_hz, vehicle=veh, pose=pose)
+    key = _truth_key(ref, mode, physics_hz, veh, pose)
 
     def build():
-        tr = _truth.compute_truth(ref, mode, physics_hz=physics_hz, vehicle=veh)
+        tr = _truth.compute_truth(ref, mode, physics_hz=physics_hz, vehicle=veh, pose=pose)
         return ({k: np.ascontiguousarray(v) for k, v in tr.arrays().items()},
                 {"tracking": tr.tracking, "mode": tr.mode, "physics_hz": tr.physics_hz, "surface": tr.surface})
 
@@ -277,7 +281,8 @@ def generate_drive(scenario: str | ReferencePath, *, sensor: str = "automotive",
                    power_up: int | None = None, sensor_overrides: dict | None = None, ppr: int = 200,
                    cache=None, vehicle: _vehicle.VehicleConfig | None = None, physics_hz: float = 1000.0,
                    temperature: TemperatureProfile | None = None,
-                   encoder: _encoder.EncoderSpec | None = None, radius_spread: float = RADIUS_SPREAD) -> Drive:
+                   encoder: _encoder.EncoderSpec | None = None, radius_spread: float = RADIUS_SPREAD,
+                   pose=None) -> Drive:
     """Generate one synthetic drive in memory (module docstring: stages and seeds).
 
     ``power_up``: the power cycle of the unit (default ``seeds.default_power_up(scenario, seed)``);
@@ -287,7 +292,8 @@ def generate_drive(scenario: str | ReferencePath, *, sensor: str = "automotive",
     1-sigma fraction of the drive's rolling-radius error (:data:`RADIUS_SPREAD`): the encoder assumes
     the car's measured rolling radius, the tyre rolls on ``radius / (1 + error)`` that day (drawn per
     drive and power-up, ``seeds.rolling_radius_rng``; 0 draws nothing). An ``encoder`` passed in is
-    taken as it is, radius included."""
+    taken as it is, radius included. ``pose``: the chassis's height and tilt along a trajectory file's
+    path (:class:`accelcal.sim.vehicle.pose.BodyPose`, :mod:`accelcal.sim.trajectory`), None for a level car."""
     seed = _check_seed(seed, "seed")
     unit_seed = seed if unit_seed is None else _check_seed(unit_seed, "unit_seed")
     if power_up is not None:
@@ -311,7 +317,7 @@ def generate_drive(scenario: str | ReferencePath, *, sensor: str = "automotive",
     enc.validate()
     spec = spec_file.load_spec(sensor, sensor_overrides)
     ref = resolve_reference(scenario, seed=seed, duration=duration, cache=cache)
-    tr = truth_for(ref, truth, physics_hz=physics_hz, vehicle=veh, cache=cache)
+    tr = truth_for(ref, truth, physics_hz=physics_hz, vehicle=veh, cache=cache, pose=pose)
 
     ref_meta = ref.meta if isinstance(ref.meta, dict) else {}
     scenario_name = str(ref_meta.get("scenario", scenario if isinstance(scenario, str) else "custom"))

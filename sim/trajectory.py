@@ -10,12 +10,23 @@ valid trajectory), with the orientation given one of three ways:
 * ``heading`` in rad (yaw alone).
 
 Other file column names map onto these with ``mapping`` (``"t=time,heading=psi"``, like ``accelcal
-import --map``). The truth stage drives a level car (:mod:`accelcal.sim.vehicle.truth`): only the planar
-motion is used, z, roll and pitch are not (their largest magnitudes are recorded in the drive's
-``meta["trajectory"]``). The sensor position is moved back to the vehicle reference point by the
-vehicle's lever arm (the ``imu`` site's pose in the chassis frame) and the path goes through the
-same :func:`accelcal.sim.pipeline.generate_drive` as a scenario: spline fit, kinematic (or dynamic)
-truth, sensor model, encoder.
+import --map``). The sensor pose is moved back to the chassis by the vehicle's lever arm (the ``imu``
+site's pose in the chassis frame: chassis = sensor composed with the inverse site rotation, chassis
+origin = sensor position less the chassis-rotated site offset) and the path goes through the same
+:func:`accelcal.sim.pipeline.generate_drive` as a scenario: spline fit, truth, sensor model, encoder.
+
+The full pose is honoured or refused, never dropped:
+
+* with a ``z`` column the kinematic truth prescribes the chassis's height, roll and pitch as given
+  (:class:`accelcal.sim.vehicle.pose.BodyPose`), so ``f_true`` is the specific force of the given
+  motion at the sensor site (position's second derivative less gravity, rotated by the given
+  attitude, lever-arm terms from ``mj_inverse``);
+* without ``z`` the pose must be level (roll and pitch within :data:`LEVEL_RAD`): the car rides
+  level at its own height, as on a scenario's flat road; a tilted pose without ``z`` is refused
+  (its vertical motion is unknown), naming the column, row and angle;
+* the dynamic truth makes its own height, roll and pitch on a level road: a file whose pose is
+  not level (or whose ``z`` moves) is refused with ``--truth dynamic``; its plan (x, y, heading) is
+  what the dynamic car follows.
 
 Timing: the drive's rows are at the ODR from the trajectory's first instant on
 (``t0, t0 + 1/odr, ...``). The sensor closes its first output block ``(M - 1) / physics_hz`` after
@@ -41,16 +52,17 @@ from accelcal.sim.sensor import spec_file
 from accelcal.sim.path import spline as _spline
 from accelcal.sim.vehicle import car as _vehicle
 from accelcal.sim.vehicle.attitude import euler_zyx
+from accelcal.sim.vehicle.pose import BodyPose, quat_zyx
 from accelcal.sim.path.reference import ReferencePath
 
 #: Columns a trajectory file may hold (after ``mapping``): name -> (unit, meaning).
 COLUMNS = {
     "t": ("s", "time, strictly increasing"),
     "x": ("m", "sensor position, world frame, east"), "y": ("m", "sensor position, world frame, north"),
-    "z": ("m", "sensor height (not used: the road is level)"),
+    "z": ("m", "sensor height, world frame, up (needed with a tilted orientation)"),
     "qw": ("1", "world-from-sensor quaternion w"), "qx": ("1", "quaternion x"), "qy": ("1", "quaternion y"),
     "qz": ("1", "quaternion z"),
-    "roll": ("rad", "roll (not used)"), "pitch": ("rad", "pitch (not used)"), "yaw": ("rad", "yaw"),
+    "roll": ("rad", "roll"), "pitch": ("rad", "pitch"), "yaw": ("rad", "yaw"),
     "heading": ("rad", "yaw of the sensor (when no quaternion or roll/pitch/yaw is given)"),
 }
 ORIENTATIONS = (("quaternion", ("qw", "qx", "qy", "qz")), ("rpy", ("roll", "pitch", "yaw")), ("heading", ("heading",)))
@@ -62,11 +74,17 @@ MIN_DURATION_S = 1.0
 #: 100 m/s (360 km/h) and 5 rad/s of yaw rate (a spinning car; a skidpad turn is ~0.5 rad/s).
 MAX_SPEED = 100.0
 MAX_YAW_RATE = 5.0
+#: Largest |roll|, |pitch| (rad) of a level pose: a file without z must be level to this. Gravity
+#: through 1e-6 rad of tilt is 1e-5 m/s^2, 1 % of the round trip's 1e-3 m/s^2 (tests/test_trajectory.py);
+#: a drive's own pose on a flat road is level to rounding (1e-16).
+LEVEL_RAD = 1e-6
+#: Largest spread (m) of a z column that the dynamic truth's level road can still honour.
+LEVEL_Z_M = 1e-6
 
 
 @dataclass(frozen=True)
 class Trajectory:
-    """A trajectory file read and checked: time, sensor position (planar) and yaw of the sensor."""
+    """A trajectory file read and checked: time, sensor position and the sensor's attitude."""
 
     t: np.ndarray
     x: np.ndarray
@@ -75,7 +93,15 @@ class Trajectory:
     orientation: str  # which of ORIENTATIONS the file gave
     source: str
     mapping: dict
-    tilt_max: dict  # largest |roll|, |pitch| in the file (rad), not simulated
+    tilt_max: dict  # largest |roll|, |pitch| in the file (rad)
+    z: np.ndarray | None = None  # None: no z column (then the pose is level, read_trajectory)
+    quat: np.ndarray | None = None  # (N, 4) world-from-sensor, unit, w x y z
+
+    @property
+    def level(self) -> bool:
+        """Whether a level car on a flat road honours this pose (no tilt, no height change)."""
+        flat = self.z is None or float(np.ptp(self.z)) <= LEVEL_Z_M
+        return flat and max(self.tilt_max.values()) <= LEVEL_RAD
 
 
 def parse_mapping(spec: str | None) -> dict[str, str]:
@@ -110,7 +136,7 @@ def read_trajectory(path: str | os.PathLike, mapping: str | dict | None = None) 
     if orientation is None:
         raise BadInput("no orientation: give qw,qx,qy,qz, or roll,pitch,yaw, or heading (rad) "
                        f"(has: {', '.join(table.column_names)})", source=where)
-    used = ["t", "x", "y", *dict(ORIENTATIONS)[orientation]]
+    used = ["t", "x", "y", *dict(ORIENTATIONS)[orientation], *(["z"] if "z" in cols else [])]
     for name in used:
         bad = ~np.isfinite(cols[name])
         if bad.any():
@@ -127,7 +153,6 @@ def read_trajectory(path: str | os.PathLike, mapping: str | dict | None = None) 
     if t[-1] - t[0] < MIN_DURATION_S:
         raise BadInput(f"spans {t[-1] - t[0]:.3g} s; a trajectory needs at least {MIN_DURATION_S:g} s",
                        source=where, field=field("t"))
-    tilt = {"roll": 0.0, "pitch": 0.0}
     if orientation == "quaternion":
         q = np.stack([cols[c] for c in ("qw", "qx", "qy", "qz")])
         norm = np.linalg.norm(q, axis=0)
@@ -136,13 +161,26 @@ def read_trajectory(path: str | os.PathLike, mapping: str | dict | None = None) 
             i = int(np.argmax(bad))
             raise BadInput(f"quaternion (qw, qx, qy, qz) at row {i} has norm {norm[i]:.6g}, expected 1",
                            source=where, field=field("qw"))
-        roll, pitch, yaw = euler_zyx((q / norm).T)
-        tilt = {"roll": float(np.abs(roll).max()), "pitch": float(np.abs(pitch).max())}
+        quat = (q / norm).T
+        roll, pitch, yaw = euler_zyx(quat)
     elif orientation == "rpy":
-        yaw = cols["yaw"]
-        tilt = {"roll": float(np.abs(cols["roll"]).max()), "pitch": float(np.abs(cols["pitch"]).max())}
+        roll, pitch, yaw = cols["roll"], cols["pitch"], cols["yaw"]
+        quat = quat_zyx(yaw, pitch, roll)
     else:
         yaw = cols["heading"]
+        roll = pitch = np.zeros_like(yaw)
+        quat = quat_zyx(yaw, pitch, roll)
+    tilt = {"roll": float(np.abs(roll).max()), "pitch": float(np.abs(pitch).max())}
+    if "z" not in cols and max(tilt.values()) > LEVEL_RAD:
+        # a tilted car is on a slope or rolling on its springs: without its height its vertical
+        # motion (in f_z, and through the tilt in f_x, f_y) is unknown, so the pose cannot be honoured
+        which, ang = ("roll", roll) if tilt["roll"] >= tilt["pitch"] else ("pitch", pitch)
+        i = int(np.argmax(np.abs(ang)))
+        col = (f"columns {', '.join(mapping.get(c, c) for c in ('qw', 'qx', 'qy', 'qz'))}"
+               if orientation == "quaternion" else field(which))
+        raise BadInput(f"the orientation has {which} {float(ang[i]):.3g} rad at row {i} but the file has no z: a "
+                       f"tilted pose needs the sensor's height; add z (m, up; --map z=YOUR_COLUMN), or give a level "
+                       f"orientation (heading)", source=where, field=col)
     yaw = np.unwrap(yaw)
     x, y = cols["x"], cols["y"]
     speed = np.hypot(np.diff(x), np.diff(y)) / dt
@@ -160,43 +198,88 @@ def read_trajectory(path: str | os.PathLike, mapping: str | dict | None = None) 
                        f"{dt[i]:.3g} s ({rate[i]:.3g} rad/s, more than {MAX_YAW_RATE:g} rad/s; are the angles in "
                        f"radians?)", source=where, field=field(col))
     return Trajectory(t=t, x=x, y=y, yaw=yaw, orientation=orientation, source=where, mapping=mapping,
-                      tilt_max=tilt)
+                      tilt_max=tilt, z=cols.get("z"), quat=quat)
 
 
-def _sensor_in_body(veh: _vehicle.Vehicle) -> tuple[np.ndarray, float]:
-    """The imu site's planar offset (m) and yaw (rad) in the chassis frame."""
+def _sensor_in_body(veh: _vehicle.Vehicle) -> tuple[np.ndarray, np.ndarray]:
+    """The imu site's offset (m, 3) and quaternion (w, x, y, z) in the chassis frame."""
     m = veh.model
     site = m.site("imu").id
-    w, _, _, z = (float(v) for v in m.site_quat[site])
-    return np.asarray(m.site_pos[site][:2], dtype=float), 2.0 * math.atan2(z, w)
+    return np.asarray(m.site_pos[site], dtype=float), np.asarray(m.site_quat[site], dtype=float)
 
 
-def reference_path(traj: Trajectory, vehicle: _vehicle.Vehicle, lead_s: float) -> tuple[ReferencePath, float]:
-    """The vehicle reference path of ``traj``, extended back by ``lead_s``; returns it and its time origin
-    on the trajectory's clock (``traj.t[0] - lead_s``)."""
-    offset, site_yaw = _sensor_in_body(vehicle)
+def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton products p q of (N, 4) and (4,) quaternions, w x y z (Diebel 2006, eq. 101)."""
+    pw, px, py, pz = p.T
+    qw, qx, qy, qz = q
+    return np.stack([pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
+                     pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw], axis=1)
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R(q) v for (N, 4) unit quaternions and one vector (3,): v + 2 w (u x v) + 2 u x (u x v)."""
+    u = q[:, 1:]
+    c = np.cross(u, v)
+    return v + 2.0 * q[:, :1] * c + 2.0 * np.cross(u, c)
+
+
+def reference_path(traj: Trajectory, vehicle: _vehicle.Vehicle,
+                   lead_s: float) -> tuple[ReferencePath, float, BodyPose | None]:
+    """The vehicle reference path of ``traj``, extended back by ``lead_s``; returns it, its time origin
+    on the trajectory's clock (``traj.t[0] - lead_s``) and the chassis's height and tilt at its instants
+    (None without a z column: a level car, module docstring)."""
+    offset, site_q = _sensor_in_body(vehicle)
+    site_yaw = 2.0 * math.atan2(float(site_q[3]), float(site_q[0]))  # models/car.xml: the imu site is not rotated
     yaw = traj.yaw - site_yaw
-    c, s = np.cos(yaw), np.sin(yaw)
-    # sensor = body origin + R(yaw) offset (planar), so the body origin is the sensor minus it
-    x = traj.x - (c * offset[0] - s * offset[1])
-    y = traj.y - (s * offset[0] + c * offset[1])
+    if traj.z is None:  # level (read_trajectory): sensor = chassis origin + R(yaw) offset, in the plane
+        c, s = np.cos(yaw), np.sin(yaw)
+        arm = np.stack([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1], 0.0 * yaw], axis=1)
+    else:  # world-from-chassis = world-from-sensor (chassis-from-sensor)^-1; the offset turned with the chassis
+        body_q = _quat_mul(traj.quat, site_q * np.array([1.0, -1.0, -1.0, -1.0]))
+        roll, pitch, body_yaw = euler_zyx(body_q)
+        yaw = yaw + (np.mod(body_yaw - yaw + np.pi, 2.0 * np.pi) - np.pi)  # the chassis's yaw, unwrapped as the file's
+        arm = _rotate(body_q, offset)
+    # the chassis origin is the sensor less the turned offset
+    x = traj.x - arm[:, 0]
+    y = traj.y - arm[:, 1]
     name = f"trajectory {Path(traj.source).name}"
     t = traj.t - traj.t[0]
     steps = np.hypot(np.diff(x), np.diff(y)) / np.diff(t)
     rough = ReferencePath(t, x, y, yaw, np.append(steps, steps[-1]), {"scenario": name})
     spl = _spline.fit(rough)
+    pose = None if traj.z is None else BodyPose(t, traj.z - arm[:, 2], roll, pitch).validate(traj.source)
     if lead_s > 0:
         t_pad = np.array([-lead_s])
         t, x, y, yaw = (np.concatenate([t_pad, t]), np.concatenate([spl.x(t_pad), x]),
                         np.concatenate([spl.y(t_pad), y]), np.concatenate([spl.heading(t_pad), yaw]))
+        if pose is not None:  # extrapolated by the pose's own fit, as the plan is by the path's
+            ps = pose.sample(t_pad)
+            pose = BodyPose(t, *(np.concatenate([getattr(ps, k)[0], getattr(pose, k)]) for k in ("z", "roll", "pitch")))
         t = t + lead_s
+    if pose is not None:  # on the extended path's clock, as the plan
+        pose = BodyPose(t, pose.z, pose.roll, pose.pitch)
     fit_speed = np.hypot(spl.x(t - lead_s, 1), spl.y(t - lead_s, 1))
     meta = {"scenario": name, "spline": {"method": spl.method},
             "trajectory": {"file": Path(traj.source).name, "rows": int(len(traj.t)), "orientation": traj.orientation,
                            "mapping": traj.mapping, "t0": float(traj.t[0]), "lead_s": float(lead_s),
-                           "not_simulated_max_abs_rad": traj.tilt_max}}
+                           "pose": "level car (no z column)" if pose is None else "height, roll and pitch as given",
+                           "tilt_max_abs_rad": traj.tilt_max}}
     ref = ReferencePath(t, x, y, yaw, fit_speed, meta).validate(traj.source)
-    return ref, float(traj.t[0] - lead_s)
+    return ref, float(traj.t[0] - lead_s), pose
+
+
+def check_trajectory(path: str | os.PathLike, mapping: str | dict | None = None,
+                     truth: str = "kinematic") -> Trajectory:
+    """:func:`read_trajectory` and whether ``truth`` can honour its pose (module docstring): every check
+    of a trajectory drive that needs no simulation, for the CLI to run before its banner."""
+    traj = read_trajectory(path, mapping)
+    if truth != "kinematic" and not traj.level:
+        dz = 0.0 if traj.z is None else float(np.ptp(traj.z))
+        raise BadInput(f"the dynamic car makes its own height, roll and pitch on a level road, so this file's pose "
+                       f"(roll up to {traj.tilt_max['roll']:.3g} rad, pitch up to {traj.tilt_max['pitch']:.3g} rad, "
+                       f"z over {dz:.3g} m) cannot be honoured: use --truth kinematic, or give t, x, y and heading "
+                       f"alone for the dynamic car to follow", source=traj.source, field="--truth")
+    return traj
 
 
 def generate_drive(path: str | os.PathLike, mapping: str | dict | None = None, *, sensor: str = "automotive",
@@ -204,16 +287,18 @@ def generate_drive(path: str | os.PathLike, mapping: str | dict | None = None, *
                    physics_hz: float = 1000.0, **kwargs):
     """The drive of a trajectory file: :func:`accelcal.sim.pipeline.generate_drive` on its reference path,
     rows on the trajectory's clock (module docstring). ``kwargs`` go to the pipeline (truth, seed, ...)."""
-    traj = read_trajectory(path, mapping)
+    traj = check_trajectory(path, mapping, kwargs.get("truth", "kinematic"))
     veh = _vehicle.load(vehicle)
     spec = spec_file.load_spec(sensor, sensor_overrides)
     m = physics_hz / spec.output.odr_hz
     if abs(m - round(m)) > 1e-9 or round(m) < 1:
         raise BadInput(f"physics rate {physics_hz:g} Hz is not a multiple of the ODR {spec.output.odr_hz:g} Hz",
                        field="--physics-hz")
-    ref, origin = reference_path(traj, veh, (round(m) - 1) / physics_hz)
+    ref, origin, pose = reference_path(traj, veh, (round(m) - 1) / physics_hz)
+    if kwargs.get("truth", "kinematic") != "kinematic":
+        pose = None  # level (checked above): the dynamic car rides at its own height
     drive = _pipeline.generate_drive(ref, sensor=sensor, sensor_overrides=sensor_overrides, vehicle=vehicle,
-                                     physics_hz=physics_hz, **kwargs)
+                                     physics_hz=physics_hz, pose=pose, **kwargs)
     # back on the trajectory's clock; integer nanoseconds so the file's instants equal the input's
     drive.columns["t"] = np.round((drive.t + origin) * 1e9) / 1e9
     return drive.validate(str(path))

@@ -186,7 +186,8 @@ def test_import_bad_mapping_exit_2(tmp_path, capsys, mapping, expected):
     _recording_csv(src)
     out = tmp_path / "o.parquet"
     out.write_bytes(b"precious")
-    rc = main(["import", str(src), "--map", mapping, "--out", str(out)])
+    # --force: the mapping is what is refused, and even a forced replace keeps the file on a refusal
+    rc = main(["import", str(src), "--map", mapping, "--out", str(out), "--force"])
     err = capsys.readouterr().err
     assert rc == 2, err
     assert expected in err and len(err.strip().splitlines()) == 1

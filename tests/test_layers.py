@@ -105,7 +105,9 @@ def test_no_import_cycle(graph):
 #: (1.7 s), scipy.signal (1.0 s), rerun (0.5 s) and the rest.
 LAZY_ALLOWED = ("matplotlib", "highway_env", "gymnasium", "ray")
 #: (module, imported module) pairs of the package with a measured reason to stay inside a function.
-LAZY_EDGES: set[tuple[str, str]] = set()
+#: scipy.signal: 1.0 s of CPU at import (the figures above); quality.py is read by every drive load, and
+#: only a downsampling ``import --resample`` needs the anti-alias filter.
+LAZY_EDGES: set[tuple[str, str]] = {("accelcal.core.quality", "scipy.signal")}
 
 
 def test_imports_sit_at_the_top_unless_their_cost_is_measured(graph):

@@ -136,7 +136,7 @@ def test_plot_one_colour_per_method_in_every_panel(monkeypatch, tmp_path):
     monkeypatch.setattr(paper, "_save", lambda fig, path: figs.append(fig))
     res, reports = paper.table([0, 1], duration=30.0, sweep=(), keep_reports=True)
     paper.plot_paper(reports, res, tmp_path / "p.png")
-    top, spread, outputs = figs[0].axes
+    top, spread, outputs, errors = figs[0].axes
     a, c = _colours(top), _colours(outputs)
     for m in paper.PAPER_TABLE:
         title = paper.TRAINERS[m].title

@@ -18,6 +18,7 @@ import json
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 import time
@@ -63,6 +64,11 @@ def tour_commands(text: str, heading: str = HEADING) -> list[tuple[str, list[str
         if argv:
             out.append((line.split(" #")[0].strip() if "#" in line else line.strip(), argv))
     return out
+
+
+#: the one shell line a tour may hold besides accelcal and python: the folder its outputs go in
+#: (no command makes a missing folder, accelcal/core/outputs.py)
+MKDIR = ["mkdir", "-p", "out"]
 
 
 def _looks_like_path(token: str) -> bool:
@@ -111,6 +117,8 @@ def test_tour_lines_parse_with_the_cli_parser(commands, capsys):
     assert commands, f"no commands in the code block under '{HEADING}'"
     seen = set()
     for line, argv in commands:
+        if argv == MKDIR:
+            continue
         assert argv[0] in ("accelcal", "python"), f"tour line runs {argv[0]!r}, not accelcal or python: {line}"
         if argv[0] == "python":
             assert argv[1] == "-c" and len(argv) == 3, f"a python line is `python -c CODE`: {line}"
@@ -132,6 +140,8 @@ def test_the_quickstart_is_three_commands_that_parse_and_test_on_the_same_unit(c
     from accelcal.cli import build_parser
 
     quick = tour_commands(README.read_text(encoding="utf-8"), "## Quickstart")
+    assert quick and quick[0][1] == MKDIR, "the quickstart makes out/ first: no command makes a missing folder"
+    quick = quick[1:]
     assert [argv[1] for _, argv in quick] == ["drive", "drive", "calibrate"]
     parser = build_parser()
     ns = [parser.parse_args(argv[1:]) for _, argv in quick]
@@ -141,7 +151,11 @@ def test_the_quickstart_is_three_commands_that_parse_and_test_on_the_same_unit(c
 
 def test_tour_reads_only_what_it_wrote_before_and_writes_under_out(commands):
     written: list[str] = []
+    made_out = False
     for line, argv in commands:
+        if argv == MKDIR:
+            made_out = True
+            continue
         read, wrote = _python_paths(argv[2]) if argv[0] == "python" else _accelcal_paths(argv)
         if argv[0] == "python":
             assert wrote, f"a python line that writes nothing: {line}"
@@ -149,6 +163,9 @@ def test_tour_reads_only_what_it_wrote_before_and_writes_under_out(commands):
             assert _is_written(path, written), f"`{line}` reads {path}, which no earlier tour line writes"
         for path in wrote:
             assert path.startswith("out/"), f"`{line}` writes {path} outside out/"
+            assert made_out, f"`{line}` writes {path} before a `mkdir -p out` line (no command makes a folder)"
+            # an existing file is never replaced without --force: a tour that runs in order writes each once
+            assert path not in written or "--force" in argv, f"`{line}` writes {path} again without --force"
         written += wrote
     assert any(argv[1:3] == ["drives", "out/"] for _, argv in commands), "no `accelcal drives out/` line"
 
@@ -248,7 +265,7 @@ def _strip_outputs(argv: list[str]) -> list[str]:
 @pytest.mark.slow
 def test_tour_runs_in_order_in_an_empty_folder(commands, tmp_path):
     bin_dir = Path(os.environ.get("ACCELCAL_TOUR_BIN") or Path(sys.executable).parent)
-    exe = {"accelcal": bin_dir / "accelcal", "python": bin_dir / "python"}
+    exe = {"accelcal": bin_dir / "accelcal", "python": bin_dir / "python", "mkdir": Path(shutil.which("mkdir"))}
     for name, path in exe.items():
         assert path.exists(), f"no {name} in {bin_dir} (set ACCELCAL_TOUR_BIN to a venv's bin)"
     run_dir = tmp_path / "tour"

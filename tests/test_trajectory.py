@@ -12,6 +12,7 @@ from accelcal.cli import main
 from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput
 from accelcal.sim import pipeline, trajectory
+from accelcal.sim.vehicle.attitude import euler_zyx
 
 POSE = ("t", "x", "y", "z", "qw", "qx", "qy", "qz")
 
@@ -118,3 +119,84 @@ def test_missing_orientation_and_bad_map_are_bad_input(tmp_path):
         trajectory.read_trajectory(csv, "headng=y")
     with pytest.raises(BadInput, match="has no column 'psi'"):
         trajectory.read_trajectory(csv, "heading=psi")
+
+
+# -- the full pose (issue 40): z, roll and pitch honoured, or the pose refused --------------------------
+
+README_EXPORT = {"t": "time", "x": "east", "y": "north"}  # the README's path CSV (z and qw..qz by their names)
+
+
+@pytest.fixture(scope="module")
+def dynamic_drive():
+    # the README's example, shortened: a dynamic slalom rolls ~4 deg and heaves, so a level replay
+    # of its pose was 0.45 m/s^2 RMS off on y and 0.34 on z (main 77d1fa2); 12 s take ~1 s
+    return pipeline.generate_drive("slalom", sensor="paper", truth="dynamic", duration=12.0, seed=0)
+
+
+def _rms(a: Drive, b: Drive, prefix: str) -> np.ndarray:
+    return np.array([np.sqrt(np.mean((a[f"{prefix}_{c}"] - b[f"{prefix}_{c}"]) ** 2)) for c in "xyz"])
+
+
+def test_readme_round_trip_of_a_dynamic_drives_full_pose(tmp_path, capsys, dynamic_drive):
+    """The README's commands on a dynamic drive: its f_true back within 1e-3 m/s^2 RMS per axis (measured
+    0.22e-3, 0.86e-3, 0.56e-3: the cubic spline through the 100 Hz pose is the floor, it reads the same
+    off the exported samples directly), its angular rate within 1e-3 rad/s, its pose exactly."""
+    csv = _pose_csv(dynamic_drive, tmp_path / "path.csv", rename=README_EXPORT)
+    out = tmp_path / "mine-sim.parquet"
+    assert main(["drive", "--trajectory", str(csv), "--map", "t=time,x=east,y=north", "--sensor", "consumer",
+                 "--out", str(out), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["trajectory"]["pose"] == "height, roll and pitch as given"
+    again = Drive.load(out)
+    np.testing.assert_allclose(again.t, dynamic_drive.t, atol=1e-9)
+    assert (_rms(again, dynamic_drive, "f_true") < 1e-3).all(), _rms(again, dynamic_drive, "f_true")
+    assert (_rms(again, dynamic_drive, "w_true") < 1e-3).all(), _rms(again, dynamic_drive, "w_true")
+    for c in ("x", "y", "z", "qw", "qx", "qy", "qz"):
+        np.testing.assert_allclose(again[c], dynamic_drive[c], atol=1e-9, err_msg=c)
+
+
+def test_a_graded_banked_roads_pose_is_honoured(tmp_path):
+    """country-road's hills and banked bends (kinematic truth, the car on the road's surface): gravity
+    through the given pitch and roll and the climb's vertical acceleration come back (0.51, 0.25, 0.14
+    m/s^2 RMS off with the level car of main 77d1fa2; 1e-5 now)."""
+    drive = pipeline.generate_drive("country-road", truth="kinematic", duration=10.0, seed=3)
+    roll, pitch, _ = euler_zyx(np.column_stack([drive[c] for c in ("qw", "qx", "qy", "qz")]))
+    assert np.abs(roll).max() > 0.01 and np.abs(pitch).max() > 0.01 and np.ptp(drive["z"]) > 1.0
+    again = trajectory.generate_drive(_pose_csv(drive, tmp_path / "pose.csv"), seed=3)
+    assert (_rms(again, drive, "f_true") < 1e-4).all(), _rms(again, drive, "f_true")
+
+
+def test_rpy_and_z_give_the_quaternion_files_drive_on_a_tilted_pose(tmp_path, dynamic_drive):
+    d = dynamic_drive
+    roll, pitch, yaw = euler_zyx(np.column_stack([d[c] for c in ("qw", "qx", "qy", "qz")]))
+    base = trajectory.generate_drive(_pose_csv(d, tmp_path / "q.csv"), seed=1)
+    rpy = tmp_path / "rpy.csv"
+    pcsv.write_csv(pa.table({"t": d.t, "x": d["x"], "y": d["y"], "z": d["z"], "phi": roll, "theta": pitch,
+                             "yaw": yaw}), rpy)
+    by_rpy = trajectory.generate_drive(rpy, "roll=phi,pitch=theta", seed=1)
+    for c in "xyz":
+        np.testing.assert_allclose(by_rpy[f"f_true_{c}"], base[f"f_true_{c}"], atol=1e-9)
+    assert by_rpy.meta["reference"]["trajectory"]["orientation"] == "rpy"
+
+
+def test_the_lever_arm_moves_the_chassis_not_the_sensor(tmp_path, dynamic_drive):
+    """The file is the sensor's pose: another lever arm puts the chassis elsewhere, the sensor's motion and
+    so its specific force stay (the offset is turned by the chassis's full attitude, roll and pitch too)."""
+    from accelcal.sim.vehicle.car import VehicleConfig
+
+    csv = _pose_csv(dynamic_drive, tmp_path / "pose.csv")
+    far = trajectory.generate_drive(csv, seed=0, vehicle=VehicleConfig(lever_arm=(1.2, -0.4, 0.6)))
+    assert (_rms(far, dynamic_drive, "f_true") < 1e-3).all(), _rms(far, dynamic_drive, "f_true")
+    np.testing.assert_allclose(far["z"], dynamic_drive["z"], atol=1e-9)
+
+
+def test_a_level_file_without_z_is_the_level_car_it_always_was(tmp_path, kinematic_drives):
+    """No z and a level pose: the car rides at its own height (the z column then says where the sensor
+    was), as before issue 40; with the drive's z the same f_true within rounding."""
+    drive = kinematic_drives["slalom"]
+    no_z = trajectory.generate_drive(_pose_csv(drive, tmp_path / "p.csv", names=("t", "x", "y", "qw", "qx", "qy", "qz")),
+                                     seed=3)
+    with_z = trajectory.generate_drive(_pose_csv(drive, tmp_path / "pz.csv"), seed=3)
+    assert no_z.meta["reference"]["trajectory"]["pose"] == "level car (no z column)"
+    np.testing.assert_allclose(no_z["f_true_z"], with_z["f_true_z"], atol=1e-9)
+    np.testing.assert_allclose(no_z["z"], drive["z"], atol=1e-9)

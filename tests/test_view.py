@@ -167,7 +167,7 @@ def test_bad_inputs_exit_2(tmp_path, capsys, drive_file, drive):
     rc, res, err = _view(capsys, nopose, "--save", tmp_path / "a.rrd")
     assert rc == 0 and "no pose (x, y, z, qw..qz): no 3D scene" in err and len(err.strip().splitlines()) == 1
     assert "/world/ego" not in read_recording(tmp_path / "a.rrd").entity_paths
-    rc, res, err = _view(capsys, nopose, "--no-3d", "--save", tmp_path / "a.rrd")  # series only: fine
+    rc, res, err = _view(capsys, nopose, "--no-3d", "--save", tmp_path / "a.rrd", "--force")  # series only: fine
     assert rc == 0, err
     assert "/world/ego" not in read_recording(tmp_path / "a.rrd").entity_paths
     # a model for other axes / another shape than the drive -> exit 2, and the old file survives
@@ -189,7 +189,7 @@ def test_bad_inputs_exit_2(tmp_path, capsys, drive_file, drive):
         assert target.read_bytes() == b"old"
     for argv, msg in (([tmp_path / "nope.parquet"], "does not exist"),
                       ([drive_file, "--save", tmp_path / "x.txt"], "must end in .rrd"),
-                      ([drive_file, "--model", tmp_path / "nope.npz", "--save", target], "does not exist"),
+                      ([drive_file, "--model", tmp_path / "nope.npz", "--force", "--save", target], "does not exist"),
                       ([drive_file, "--png", tmp_path / "x.jpg", "--save", target], "must end in .png")):
         rc, _, err = _view(capsys, *argv)
         assert rc == 2 and msg in err, (argv, err)
@@ -323,7 +323,7 @@ def test_serve_localhost_and_stops(tmp_path, capsys, drive):
         proc = server.proc
     assert proc.poll() is not None  # stopped by the context manager
     # the CLI's --serve stops by itself after --serve-seconds
-    rc, res, err = _view(capsys, drive.path, "--save", rrd, "--serve", "--serve-seconds", "1")
+    rc, res, err = _view(capsys, drive.path, "--save", rrd, "--force", "--serve", "--serve-seconds", "1")
     assert rc == 0, err
     assert res["serve"]["url"].startswith("http://127.0.0.1:")
     with socket.socket() as s:

@@ -58,13 +58,14 @@ def run(args):
     from accelcal.core.outputs import Output, check_outputs
 
     check_outputs([Output("--save", args.save, (".parquet",)), Output("--plot", args.plot, (".png",))],
-                  inputs=[args.file])
+                  inputs=[args.file], force=args.force)
     if args.file is not None:
         given = [f"--{k.replace('_', '-')}" for k in _SIM_ONLY if getattr(args, k) is not None] + \
                 (["--set"] if args.set else [])
         if given:
             raise BadInput(f"{', '.join(given)} simulate a unit; a FILE is analysed as recorded", field=given[0])
-        log(f"allan: analysing {args.file}")
+        if not args.json:
+            log(f"allan: analysing {args.file}")
         a_raw, fs, info = allan.load_recording(args.file, args.map)
         result, analyses = allan.analyze(a_raw, fs)
         if info["has_gyro"]:
@@ -82,21 +83,18 @@ def run(args):
         # the CLI's unit is unit 0 unless --unit-seed says otherwise (as `accelcal drive`); the API's
         # static_seeds defaults it to the seed
         rec = allan.static_seeds(seed, 0 if args.unit_seed is None else args.unit_seed, args.power_up)
-        log(f"allan: simulating {sensor} unit {rec['unit_seed']} at rest for {hours:g} h (seed {seed})")
+        overrides = parse_overrides(args.set)
+        _check_record(sensor, hours, overrides, args.input_hz, args.gyro_hours, bool(args.save))
+        # the banner once every flag has passed (a refused flag is one line), and never with --json
+        if not args.json:
+            log(f"allan: simulating {sensor} unit {rec['unit_seed']} at rest for {hours:g} h (seed {seed})")
         unit, out, fs_in, f_true = allan.static_series(sensor, hours, seed, rec["unit_seed"],
-                                                       parse_overrides(args.set), args.input_hz, rec["power_up"])
+                                                       overrides, args.input_hz, rec["power_up"])
         result, analyses = allan.analyze(out.a_raw, out.fs_out, unit)
         w_raw = None
-        if args.gyro_hours is not None and unit.gyro is None:
-            raise BadInput("the unit has no gyro (gyro.enabled = false)", field="--gyro-hours")
         if unit.gyro is not None:
             plan = allan.gyro_record(unit, hours)
             if args.gyro_hours is not None:
-                if not (args.gyro_hours > 0):
-                    raise BadInput(f"must be a positive number of hours, got {args.gyro_hours!r}", field="--gyro-hours")
-                if args.save and args.gyro_hours != hours:
-                    raise BadInput(f"{args.gyro_hours:g} h differs from --hours {hours:g}: the saved drive has one "
-                                   "time base", field="--gyro-hours")
                 g_hours = args.gyro_hours
             else:
                 g_hours = hours if args.save else plan["hours"]
@@ -127,6 +125,35 @@ def run(args):
         allan.plot(analyses, args.plot, title=title, confidence=result["confidence"])
         result["plot"] = args.plot
     return result
+
+
+def _check_record(sensor: str, hours, overrides: dict, input_hz, gyro_hours, save: bool) -> None:
+    """The simulated record's flags, with static_series' own messages, before the banner and the
+    simulation (static_series checks them again for the Python API)."""
+    import math
+
+    from accelcal.sim.sensor.chain import decimation
+    from accelcal.sim.sensor.spec_file import load_spec
+
+    if not (isinstance(hours, (int, float)) and math.isfinite(hours) and hours > 0):
+        raise BadInput(f"must be a positive number of hours, got {hours!r}", field="--hours")
+    spec = load_spec(sensor, {**overrides, "vibration.enabled": False})
+    fs = spec.output.odr_hz if input_hz is None else input_hz
+    m = decimation(spec, fs)   # an ODR above the input rate, or a bad --input-hz: BadInput
+    n = int(round(hours * 3600 * fs))
+    if n < 64 * m:
+        raise BadInput(f"{hours:g} h at {fs:g} Hz gives fewer than 64 output samples", field="--hours")
+    if n > 200_000_000:
+        raise BadInput(f"{hours:g} h at {fs:g} Hz is {n} samples; at most 2e8", field="--hours")
+    if gyro_hours is None:
+        return
+    if not spec.to_dict().get("gyro", {}).get("enabled", False):
+        raise BadInput("the unit has no gyro (gyro.enabled = false)", field="--gyro-hours")
+    if not (math.isfinite(gyro_hours) and gyro_hours > 0):
+        raise BadInput(f"must be a positive number of hours, got {gyro_hours!r}", field="--gyro-hours")
+    if save and gyro_hours != hours:
+        raise BadInput(f"{gyro_hours:g} h differs from --hours {hours:g}: the saved drive has one time base",
+                       field="--gyro-hours")
 
 
 def _ug(v, width: int = 10) -> str:

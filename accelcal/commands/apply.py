@@ -22,7 +22,8 @@ DESCRIPTION = (
     "standard deviation, for models that carry one) and a_raw_<axis> to --out (.parquet or .csv). "
     "The share of rows with a network input outside the model's training envelope is reported "
     "(out_of_envelope_pct; a warning on stderr when above 0). Data of another sample rate than the "
-    "training drives' is refused. If the data has truth columns, the RMSE before/after and the "
+    "training drives' is refused, and so is data of another sensor unit unless --allow-other-unit (a model "
+    "file that does not record its unit is applied with a note). If the data has truth columns, the RMSE before/after and the "
     "coverage of the +/- 2 sigma band are reported."
 )
 
@@ -40,6 +41,9 @@ def add_arguments(p):
                         "model calibrated with the turn-on prior (--turn-on-sigma)")
     p.add_argument("--gravity", default="auto", metavar="auto|G",
                    help="local g in m/s^2 for --online (auto: the drive's metadata, else the standard g_n = " f"{G0})")
+    p.add_argument("--allow-other-unit", action="store_true",
+                   help="apply the model to data of another sensor unit than its training drives (by default that "
+                        "is refused, as `calibrate --test` refuses it: a calibration is of one unit)")
 
 
 def run(args):
@@ -50,7 +54,8 @@ def run(args):
     from accelcal.calib.protocol import parse_axes, truth_columns, usable_for
     from accelcal.calib.uncertainty import coverage
 
-    check_outputs([Output("--out", args.out, (".parquet", ".csv"))], inputs=[args.model, args.data])
+    check_outputs([Output("--out", args.out, (".parquet", ".csv"))], inputs=[args.model, args.data],
+                  force=args.force)
     axes = parse_axes(args.axes) if args.axes else None
     model = CalibrationModel.load(args.model, features=args.features, axes=axes)
     out = Path(args.out)
@@ -62,7 +67,7 @@ def run(args):
     # this command's, for the scores below
     view = calib_view(drive, keep=tuple(model.spec.required_columns(drive)))
     # checks columns, the sample rate and the online state: nothing is written before
-    cols = apply(model, view, online=args.online, gravity=gravity)
+    cols = apply(model, view, online=args.online, gravity=gravity, allow_other_unit=args.allow_other_unit)
     env = model.envelope(view)
     # rows the model cannot calibrate (delayed inputs across a gap in t, a raw axis at its rail) are
     # left out of the written file, with every column of theirs, and counted
@@ -81,11 +86,16 @@ def run(args):
         print(f"note: {', '.join(dropped)} left out: the model has no finite value there (an offset-only axis "
               "has no band: its scale error is unknown)", file=sys.stderr)
     _write(out, cols, model, drive)
+    if model.units is None:
+        # a model file saved before issue 40 (or by the API) does not say its unit: applied, with a word
+        print(f"note: {args.model} does not record the sensor unit it was trained on (saved before units were "
+              f"recorded): that {args.data} is of the same unit is not checked", file=sys.stderr)
     result = {"model": str(args.model), "trainer": model.trainer, "data": str(args.data), "out": str(out),
               "rows": int(len(cols["t"])), "axes": "".join(model.axes), "columns": list(cols),
               "left_out": dropped, "rows_left_out": 0 if ok is None else int((~ok).sum()),
               "out_of_envelope_pct": None if env is None else env["pct"],
-              "out_of_envelope_inputs": None if env is None else env["inputs"], "online": args.online}
+              "out_of_envelope_inputs": None if env is None else env["inputs"], "online": args.online,
+              "model_units": model.units, "allow_other_unit": bool(args.allow_other_unit)}
     if env is not None and env["pct"] > 0:
         worst = ", ".join(f"{c} {v:.2f} %" for c, v in sorted(env["inputs"].items(), key=lambda kv: -kv[1]))
         print(f"warning: {env['pct']:.2f} % of the rows of {args.data} have a network input outside the model's "

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import fields
 
 from accelcal.calib.lm_options import LMOptions
@@ -105,10 +106,11 @@ def add_arguments(p):
                         "that is refused: a calibration is of one unit)")
     p.add_argument("--turn-on-sigma", default="auto", metavar="auto|none|S[,S,S]",
                    help="the part's turn-on bias repeatability, 1 sigma in m/s^2 (one value, or one per "
-                        "calibrated axis), which the predictive band of a new power-up carries: auto (default) "
+                        "calibrated axis, at most 1 g), which the predictive band of a new power-up carries: auto "
+                        "(default) "
                         "reads the datasheet figure a simulated drive records (its spec's bias.turn_on_mg); "
                         "a recording needs the number; none estimates the spread from the training drives "
-                        "alone (leave-one-drive-out: nothing with one drive)")
+                        "alone (leave-one-drive-out: nothing with one drive, which a warning says)")
     p.add_argument("--online", default="none", metavar="|".join(ONLINE_METHODS),
                    help="the online protocol: none (default: the static map alone), standstill (zero-velocity "
                         "updates of the new power-up's offset at rest: z from |f| = g, x/y of a level car) or "
@@ -116,10 +118,13 @@ def add_arguments(p):
                         "the part has one); causal, row by row from each test drive's start, subtracted from every "
                         "model's output; needs the turn-on prior (--turn-on-sigma)")
     p.add_argument("--gravity", default="auto", metavar="auto|G",
-                   help="local g in m/s^2 for the online estimators' |f| = g: auto (default) reads the simulated "
+                   help="local g in m/s^2 for the online estimators' |f| = g and --level gyro (refused without "
+                        "either): "
+                        "auto (default) reads the simulated "
                         "world's from the drive metadata, else the standard g_n = " f"{G0}")
     p.add_argument("--encoder-ends", type=float, default=None, metavar="S",
-                   help="with --reference encoder: seconds at each end of every training drive left out of "
+                   help="with --reference encoder (refused with another): seconds at each end of every training "
+                        "drive left out of "
                         "training (default 1: the encoder's smoothing derivative is off there; 0 keeps them)")
     p.add_argument("--level", default="none", choices=("none", "gyro"),
                    help="with --reference encoder: gyro levels the encoder's acceleration by the pitch the part's "
@@ -157,6 +162,11 @@ def parse_turn_on_sigma(text: str, axes: str) -> float | list[float] | str | Non
         raise BadInput(f"{text!r} is not auto, none or numbers in m/s^2", field="--turn-on-sigma") from None
     if any(not math.isfinite(v) or v < 0 for v in vals):
         raise BadInput(f"must be finite and >= 0 (m/s^2, 1 sigma), got {text!r}", field="--turn-on-sigma")
+    if any(v > G0 for v in vals):
+        # a turn-on repeatability is mg (datasheets: 1-100 mg); beyond 1 g it is a unit mistake, and the
+        # band it gives covers everything (1e9: sigma 1.4e9 m/s^2)
+        raise BadInput(f"{text} m/s^2 is beyond 1 g ({G0:g} m/s^2): give the part's turn-on bias repeatability "
+                       "in m/s^2 (e.g. 0.05 for 5 mg)", field="--turn-on-sigma")
     if len(vals) not in (1, len(axes)):
         raise BadInput(f"takes one value or one per calibrated axis ({len(axes)}), got {len(vals)}",
                        field="--turn-on-sigma")
@@ -205,6 +215,45 @@ def _knob(flag: str) -> str:
     return flag.lstrip("-").replace("-", "_")
 
 
+def check_combination(args, names) -> None:
+    """BadInput naming the flag when a flag given does nothing with the others of the call (issue 40:
+    ``--encoder-ends`` beside ``--reference truth`` was accepted and ignored). ``names``: the
+    trainers' names (:func:`accelcal.calib.registry.parse_trainers`). A flag at its default is not
+    checked (argparse cannot tell ``--damping identity`` from no flag)."""
+    encoder = args.reference == "encoder"
+    if args.encoder_ends is not None and not (math.isfinite(args.encoder_ends) and args.encoder_ends >= 0):
+        raise BadInput(f"must be a number of seconds >= 0, got {args.encoder_ends!r}", field="--encoder-ends")
+    if args.encoder_ends is not None and not encoder:
+        raise BadInput(f"--encoder-ends {args.encoder_ends:g} leaves the ends of the encoder reference out of "
+                       f"training; with --reference {args.reference} it does nothing (add --reference encoder or "
+                       "drop it)", field="--encoder-ends")
+    if str(args.gravity).strip() != "auto" and (parse_gravity(args.gravity, []) and args.online == "none"
+                                                and args.level == "none"):
+        raise BadInput(f"--gravity {args.gravity} is read by --online and --level gyro only; neither is given",
+                       field="--gravity")
+    for flag, given in (("--allow-other-unit", args.allow_other_unit), ("--allow-same-drive", args.allow_same_drive)):
+        if given and not args.test:
+            raise BadInput(f"{flag} is about --test drives; none is given", field=flag)
+    if args.seeds is not None and args.seed != 0:
+        raise BadInput(f"--seed {args.seed} is not used with --seeds {args.seeds} (the list names every seed)",
+                       field="--seed")
+    lm_flags = [f for f, v, d in (("--damping", args.damping, "identity"), ("--update", args.update, "trainlm"))
+                if v != d]
+    if lm_flags and "lm" not in names:
+        raise BadInput(f"{lm_flags[0]} {getattr(args, _knob(lm_flags[0]))} is an option of the lm trainer, which "
+                       f"this call does not train ({','.join(names)})", field=lm_flags[0])
+    knobs = [f for f in ("--epochs", *LM_KNOBS) if getattr(args, _knob(f)) is not None]
+    if knobs or args.hidden != "10":
+        chosen = [TRAINERS[n] for n in names]    # imports the trainers' modules (torch): only when asked
+        for flag in knobs:
+            if not any(t.options is not None and _knob(flag) in {f.name for f in fields(t.options)} for t in chosen):
+                raise BadInput(f"{flag} {getattr(args, _knob(flag))} is an option of none of the trainers of this "
+                               f"call ({','.join(names)})", field=flag)
+        if args.hidden != "10" and not any(t.shared_network for t in chosen):
+            raise BadInput(f"--hidden {args.hidden} sizes the network, which none of the trainers of this call "
+                           f"trains ({','.join(names)})", field="--hidden")
+
+
 def run(args):
     # the drives and the flags are checked before the calibrator's imports (torch 1.7 s, scipy.signal 1.0 s of CPU),
     # which neither `accelcal --help` nor a bad flag should wait for
@@ -215,13 +264,16 @@ def run(args):
     hidden = parse_hidden(args.hidden)
     seeds = seeds_for(args.repeat, args.seeds, args.seed)
     options = knob_options(args, TRAINERS.values())
-    parse_trainers(args.trainer)
+    check_combination(args, parse_trainers(args.trainer))
     check_outputs([Output("--save", args.save, (".npz",)), Output("--plot", args.plot, (".png",)),
                    Output("--rerun", args.rerun, (".rrd",)), Output("--plot-regression", args.plot_regression, (".png",))],
-                  inputs=[*args.drives, *(args.test or [])])
+                  inputs=[*args.drives, *(args.test or [])], force=args.force)
     check_method(args.online)
     turn_on = parse_turn_on_sigma(args.turn_on_sigma, parse_axes(args.axes))
     train = load_drives(args.drives, args.map)
+    if args.no_drive_offsets and len(train) == 1:
+        raise BadInput("with one training drive there is one power-up and no per-drive offset to leave out: it does "
+                       "nothing (give several drives, or drop it)", field="--no-drive-offsets")
     test = load_drives(args.test, args.map) if args.test else None
 
     from accelcal.calib.api import calibrate
@@ -246,6 +298,8 @@ def run(args):
     out = {**report.to_dict(), **summary.to_dict()}
     if args.save:
         first = next(iter(report.models))
+        # the units it was trained on, which `accelcal apply` checks the data's against (CalibrationModel.units)
+        report.models[first].info["units"] = report.info["units"]
         report.models[first].save(args.save)
         out["saved"] = {"path": str(args.save), "trainer": first, "seed": seeds[0]}
     if args.plot:
@@ -262,6 +316,16 @@ def run(args):
         rec = save_drive_recording(shown, args.rerun, models=report.models, show_3d="x" in shown,
                                    split=split_spans(shown, report.info, test_drive=bool(test)))
         out["rerun"] = {"path": rec["path"], "rrd_bytes": rec["rrd_bytes"]}
+    if turn_on is None and len(train) == 1 and any(n != "none" for n in report.models):
+        # the band's spread of a new power-up's offset is the datasheet's or a leave-one-drive-out estimate
+        # (accelcal.calib.uncertainty.residual_sigma); one drive has neither (issue 40: +/- 2 sigma covered 18 %
+        # of a new drive; 75 % of a 20 s slalom's next drive, consumer unit 1, linear)
+        note = (f"with one training drive (one power-up) no turn-on spread can be estimated (--turn-on-sigma "
+                f"{args.turn_on_sigma}): the band leaves out how far a new power-up's offset is off and will not "
+                "cover a new drive; give --turn-on-sigma S (the datasheet's turn-on repeatability, m/s^2) or "
+                "train on several drives")
+        print(f"warning: {note}", file=sys.stderr)
+        out["info"]["turn_on_warning"] = note
     out["table"] = report.table() if len(seeds) == 1 else summary.table()
     out["offsets_table"] = offsets_table(report.info.get("offsets"))
     return out

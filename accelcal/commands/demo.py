@@ -49,11 +49,33 @@ def add_arguments(p):
                         "simulated, else 1). The numbers do not depend on it")
 
 
+def _check_scenarios(args) -> None:
+    """Every --train and the --test scenario exist, the flag the user gave named in the message
+    (the scenario check itself speaks of `drive --scenario`)."""
+    from accelcal.core.errors import BadInput
+    from accelcal.sim.path.scenario import check_scenario
+
+    for flag, names in (("--train", args.train.split(",")), ("--test", [args.test])):
+        for name in (n.strip() for n in names if n.strip()):
+            try:
+                check_scenario(name)
+            except BadInput as exc:
+                if exc.field != "--scenario":
+                    raise
+                msg = str(exc).removeprefix("--scenario: ")
+                raise BadInput(msg, field=flag, source=exc.source) from None
+
+
 def run(args):
     # torch, the simulator and rerun (seconds): imported here, not for `accelcal --help`
     from accelcal.evaluate.demo import finish_demo, run_demo
     from accelcal.viewer import save_drive_recording, split_spans
 
+    from accelcal.core.outputs import Output, check_outputs
+
+    # the demo's own folder (its documented contract: made if missing, its files rewritten each run)
+    check_outputs([Output("--out", args.out, folder=True, parents=True)], force=args.force)
+    _check_scenarios(args)
     cfg = DemoConfig(out=Path(args.out), train=tuple(s.strip() for s in args.train.split(",") if s.strip()),
                      test=args.test, sensor=args.sensor, truth=args.truth, duration=args.duration,
                      seed=args.seed, repeats=args.repeats, reference=args.reference, timing=args.timing,

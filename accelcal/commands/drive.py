@@ -3,11 +3,27 @@ from __future__ import annotations
 
 from accelcal.commands.sensors import parse_overrides
 
+
+
+def manoeuvre_names() -> tuple[str, ...]:
+    """``accelcal.sim.path.manoeuvres.KINDS``, read from that module's source: the one list, without
+    the numpy that importing it costs every `accelcal --help` (cli.py builds every command's help)."""
+    import ast
+    import importlib.util
+
+    origin = importlib.util.find_spec("accelcal.sim.path.manoeuvres").origin
+    tree = ast.parse(open(origin, encoding="utf-8").read())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "KINDS" for t in node.targets):
+            return tuple(ast.literal_eval(node.value))
+    raise RuntimeError(f"no KINDS in {origin}")   # a renamed constant: a bug, caught by the tests
+
+
 HELP = "generate a synthetic drive (scenario -> truth -> sensor -> encoder) into a Parquet file"
 DESCRIPTION = (
     "Run one synthetic drive end to end and write it as a Parquet drive file. SCENARIO is a scenario "
-    "file name (see `accelcal scenarios`) or a canonical manoeuvre: static, skidpad, brake, accel-brake, "
-    "slalom, lane-change. --truth kinematic replays the smoothed path exactly through MuJoCo (mj_inverse); "
+    "file name (see `accelcal scenarios`) or a canonical manoeuvre: " + ", ".join(manoeuvre_names()) + ". "
+    "--truth kinematic replays the smoothed path exactly through MuJoCo (mj_inverse); "
     "--truth dynamic simulates the car (suspension, tyres) with a tracking controller and fails (exit 2) "
     "if it cannot follow the path within the tracking bounds. --trajectory FILE.csv instead of --scenario "
     "simulates your own path: time t and the sensor's pose (x, y with qw,qx,qy,qz, or roll,pitch,yaw, or "
@@ -66,6 +82,28 @@ def _parse_lever(text):
     return vals
 
 
+def _check_numbers(args, pipeline, veh) -> None:
+    """The numeric flags, with the pipeline's own messages, before the banner and the simulation
+    (pipeline.generate_drive checks them again for the Python API)."""
+    import math
+
+    from accelcal.core.errors import BadInput
+    from accelcal.sim.sensor.encoder import EncoderSpec
+
+    for name in ("seed", "unit_seed", "power_up"):
+        v = getattr(args, name)
+        if v is not None and v < 0:
+            raise BadInput(f"{name} must be a non-negative integer, got {v!r}", field=f"--{name.replace('_', '-')}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise BadInput(f"duration {args.duration!r} must be a positive number of seconds", field="--duration")
+    if not (math.isfinite(args.physics_hz) and 50 <= args.physics_hz <= 20000):   # sim/vehicle/truth.py's range
+        raise BadInput(f"physics rate {args.physics_hz!r} Hz must be within 50..20000", field="--physics-hz")
+    if args.radius_spread is not None and not 0.0 <= args.radius_spread <= pipeline.MAX_RADIUS_SPREAD:
+        raise BadInput(f"must be a fraction in [0, {pipeline.MAX_RADIUS_SPREAD:g}] (1 sigma), got "
+                       f"{args.radius_spread!r}", field="--radius-spread")
+    EncoderSpec(ppr=args.ppr, radius=veh.params.wheel_radius).validate()
+
+
 def run(args):
     from pathlib import Path
 
@@ -76,36 +114,43 @@ def run(args):
     from accelcal.sim.vehicle import car as vehicle
 
     out = Path(args.out)
-    check_outputs([Output("--out", out, (".parquet",))], inputs=[args.trajectory])
+    check_outputs([Output("--out", out, (".parquet",))], inputs=[args.trajectory], force=args.force)
     lever = _parse_lever(args.lever_arm)
     cfg = vehicle.VehicleConfig(args.vehicle, lever if lever is not None else vehicle.DEFAULT_LEVER_ARM)
     if args.map is not None and args.trajectory is None:
         raise BadInput("--map applies to --trajectory", field="--map")
     if args.trajectory is not None and args.duration is not None:
         raise BadInput("--duration applies to a scenario; a trajectory lasts as long as its file", field="--duration")
+    if args.driver is not None and args.trajectory is not None:
+        raise BadInput("--driver applies to a highway-env scenario, not to --trajectory", field="--driver")
     overrides = parse_overrides(args.set)
     load_spec(args.sensor, overrides)       # the unit and the scenario named right before the simulator's imports
     from accelcal.sim.path import scenario, scenario_spec
 
     # a built-in manoeuvre no file names is a scenario too (`accelcal scenarios` lists it): None here
     spec = scenario.check_scenario(args.scenario) if args.trajectory is None else None
-    from accelcal.sim import pipeline, trajectory
-
-    log(f"drive: {args.scenario or args.trajectory} truth={args.truth} sensor={args.sensor} seed={args.seed}")
-    common = dict(sensor=args.sensor, truth=args.truth, seed=args.seed, unit_seed=args.unit_seed,
-                  power_up=args.power_up, sensor_overrides=overrides, ppr=args.ppr, vehicle=cfg,
-                  physics_hz=args.physics_hz,
-                  **({} if args.radius_spread is None else {"radius_spread": args.radius_spread}))
-    if args.driver is not None and args.trajectory is not None:
-        raise BadInput("--driver applies to a highway-env scenario, not to --trajectory", field="--driver")
-    if args.trajectory is not None:
-        drive = trajectory.generate_drive(args.trajectory, args.map, **common)
-    elif args.driver is not None:
+    style = None
+    if args.driver is not None:
         style = scenario_spec.check_style(args.driver)
         if spec is None:
             raise BadInput(f"applies to highway-env scenarios; {args.scenario!r} is a built-in manoeuvre",
                            field="--driver")
         spec = scenario_spec.with_style(spec, style)
+    from accelcal.sim import pipeline, trajectory
+
+    _check_numbers(args, pipeline, vehicle.load(cfg))
+    if args.trajectory is not None:   # the file and whether --truth can honour its pose: no simulation
+        trajectory.check_trajectory(args.trajectory, args.map, args.truth)
+    # the banner once every flag above has passed (a refused flag is one line), and never with --json
+    if not args.json:
+        log(f"drive: {args.scenario or args.trajectory} truth={args.truth} sensor={args.sensor} seed={args.seed}")
+    common = dict(sensor=args.sensor, truth=args.truth, seed=args.seed, unit_seed=args.unit_seed,
+                  power_up=args.power_up, sensor_overrides=overrides, ppr=args.ppr, vehicle=cfg,
+                  physics_hz=args.physics_hz,
+                  **({} if args.radius_spread is None else {"radius_spread": args.radius_spread}))
+    if args.trajectory is not None:
+        drive = trajectory.generate_drive(args.trajectory, args.map, **common)
+    elif style is not None:
         ref = scenario.reference_path(spec, seed=args.seed, duration=args.duration)
         drive = pipeline.generate_drive(ref, **common)
     else:

@@ -28,7 +28,7 @@ def run(args):
 
     from accelcal.core.outputs import Output, check_outputs
 
-    check_outputs([Output("--plot", args.plot, (".png",))], inputs=list(args.files))
+    check_outputs([Output("--plot", args.plot, (".png",))], inputs=list(args.files), force=args.force)
     skipped: list = []
     stats = drive_stats.report(args.files, skipped)
     for s in skipped:

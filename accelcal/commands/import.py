@@ -33,11 +33,13 @@ def add_arguments(p):
     p.add_argument("--out", required=True, help="drive file to write (.parquet)")
     p.add_argument("--time-unit", default=None, choices=sorted(TIME_UNITS),
                    help="the unit of the time column (default: seconds; a median step of 0.5 or more is refused "
-                        "as milliseconds or microseconds unless this says which)")
+                        "as milliseconds or microseconds unless this says which; in any unit, a sample rate it "
+                        "implies outside 0.5 Hz..40 kHz is refused)")
     p.add_argument("--resample", type=float, default=None, metavar="HZ",
                    help="put the recording on a uniform grid of HZ (linear interpolation; no rows invented across "
-                        "a gap); without it gaps, dropped samples and jitter are reported and kept, and calibrate "
-                        "and apply leave out the rows whose delayed inputs span a gap")
+                        "a gap; below the recording's rate anti-aliased first by a zero-phase low-pass at 0.35 HZ; "
+                        "at most 100x the recording's rate); without it gaps, dropped samples and jitter are "
+                        "reported and kept, and calibrate and apply leave out the rows whose delayed inputs span a gap")
 
 
 def parse_encoder(text: str) -> dict:
@@ -92,7 +94,7 @@ def run(args):
     from accelcal.core.outputs import Output, check_outputs
 
     out = Path(args.out)
-    check_outputs([Output("--out", out, (".parquet",))], inputs=[args.file])
+    check_outputs([Output("--out", out, (".parquet",))], inputs=[args.file], force=args.force)
     if args.resample is not None and not (np.isfinite(args.resample) and args.resample > 0):
         # before the findings are logged: a bad flag is one line
         raise BadInput(f"{args.resample!r} must be a positive rate in Hz", field="--resample")
@@ -126,11 +128,15 @@ def _check_time_and_channels(drive, args):
     if args.time_unit is not None:
         drive.columns["t"] = np.asarray(drive.columns["t"], dtype=np.float64) * TIME_UNITS[args.time_unit]
     findings = quality.inspect(drive.columns)
-    for line in findings.lines(where):
-        log(f"accelcal import: {line}")
     if args.time_unit is not None and findings.time["unit_guess"] != "s":
         findings = quality.Findings({**findings.time, "unit_guess": "s"}, findings.channels)   # as the user says
+    # every refusal before the findings are logged: a refused recording is one line
     quality.refuse_unusable(findings, where)
+    quality.refuse_rate(findings, where, args.time_unit or "s")
+    if args.resample is not None:
+        quality.check_resample(drive.columns["t"], args.resample)
+    for line in findings.lines(where):
+        log(f"accelcal import: {line}")
     meta = {**drive.meta, "time_base": findings.time, "rate_tolerance": RATE_RTOL,
             "odr_hz": findings.time["rate_hz"], "time_unit": args.time_unit or "s"}
     if args.resample is not None:

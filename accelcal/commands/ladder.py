@@ -35,8 +35,12 @@ def run(args):
         raise BadInput(f"must be >= 1, got {args.workers}", field="--workers")
     spec = ladder.load_ladder(args.spec, seeds=args.seeds)
     out = Path(args.out)
-    check_outputs([Output("--out", str(out / name), (ext,), default=True) for name, ext in
-                   (("ladder.json", ".json"), ("ladder.md", ".md"), ("ladder.png", ".png"))], force=args.force)
+    # OUT itself may be new (made inside a folder that exists); in an existing OUT an earlier run's
+    # files are replaced only with --force
+    check_outputs([Output("--out", out, folder=True)], force=args.force)
+    if out.is_dir():
+        check_outputs([Output("--out", str(out / name), (ext,), default=True) for name, ext in
+                       (("ladder.json", ".json"), ("ladder.md", ".md"), ("ladder.png", ".png"))], force=args.force)
     result = ladder.run_ladder(spec, workers=args.workers, cache_dir=str(Cache().root))
     paths = ladder.write_outputs(result, out)
     return {k: v for k, v in result.items() if k != "cells"} | {"outputs": paths,

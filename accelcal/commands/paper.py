@@ -45,7 +45,7 @@ def run(args):
 
     from accelcal.core.outputs import Output, check_outputs
 
-    check_outputs([Output("--plot", args.plot, (".png",))])
+    check_outputs([Output("--plot", args.plot, (".png",))], force=args.force)
     seeds = parse_seeds(args.repeat, args.seeds, args.seed)
     result, reports = table(seeds, reference=args.reference, timing=args.timing, gn_rtol=args.gn_rtol,
                             scenario=args.scenario, duration=args.duration, cache=Cache(),

@@ -10,7 +10,8 @@ HELP = "sweep calibration over scenarios x sensors x seeds x trainers"
 DESCRIPTION = (
     HELP + ". Give a TOML spec -- a path, or the name of a shipped sweep (listed under SPEC below; "
     "`accelcal stress example` runs sweeps/example.toml from a checkout or a wheel alike) -- or flags for the "
-    "common case; flags override the spec's keys. Results go to OUT/results.jsonl (one line per finished cell, "
+    "common case; flags override the spec's keys. Without a SPEC the flags must name --scenarios, --sensors, "
+    "--trainers and --seeds (or --repeat). Results go to OUT/results.jsonl (one line per finished cell, "
     "appended atomically), the "
     "report to OUT/summary.md plus PNG plots. A killed sweep continues with `--resume --out OUT`. Example: "
     "accelcal stress --scenarios brake,slalom --sensors automotive,consumer --seeds 2 --trainers lm,linear "
@@ -30,12 +31,13 @@ def add_arguments(p):
     p.add_argument("spec", nargs="?", default=None, metavar="SPEC",
                    help="sweep spec: a TOML path (an existing path wins), or a shipped sweep by name: "
                         f"{_shipped()}")
-    p.add_argument("--scenarios", metavar="A,B", help="scenario names, comma separated")
-    p.add_argument("--sensors", metavar="X,Y", help="sensor preset names, comma separated")
+    p.add_argument("--scenarios", metavar="A,B", help="scenario names, comma separated (required without SPEC)")
+    p.add_argument("--sensors", metavar="X,Y", help="sensor preset names, comma separated (required without SPEC)")
     p.add_argument("--seeds", metavar="N|A:B|a,b", help="N seeds 0..N-1, a range A:B or a list (the repeats: "
-                                                         "the report gives mean, sd and 95 %% CI over them)")
+                                                         "the report gives mean, sd and 95 %% CI over them; "
+                                                         "required without SPEC, or --repeat)")
     p.add_argument("--repeat", type=int, metavar="N", help="N repeats: the same as --seeds N")
-    p.add_argument("--trainers", metavar="lm,gn,linear", help="trainers, comma separated")
+    p.add_argument("--trainers", metavar="lm,gn,linear", help="trainers, comma separated (required without SPEC)")
     p.add_argument("--protocols", metavar="cross-drive,...",
                    help="cross-drive (default: train on one drive, test on an independent drive of the same unit), "
                         "same (train and test on blocks of one drive), cross-scenario, cross-unit")
@@ -60,6 +62,10 @@ def add_arguments(p):
     p.add_argument("--quiet", action="store_true", help="no progress on stderr (errors still go there)")
     p.add_argument("--cache", default=None, metavar="DIR",
                    help="drive cache folder passed to every worker (default $ACCELCAL_CACHE or ~/.cache/accelcal)")
+
+
+#: what a sweep from flags alone must name (with --seeds or --repeat): spec_parse requires them too
+_REQUIRED = ("scenarios", "sensors", "trainers")
 
 
 def parse_vary(text: str) -> dict:
@@ -106,13 +112,24 @@ def run(args):
     from accelcal.evaluate import stress
     from accelcal.evaluate.stress.spec import parse_seeds_flag
 
+    from accelcal.core.outputs import Output, check_outputs
+
     flags = _mapping(args, parse_seeds_flag)
+    if not args.spec and not (args.resume and not flags):
+        missing = [f"--{k}" for k in _REQUIRED if k not in flags] + \
+                  ([] if "seeds" in flags or "repeat" in flags else ["--seeds"])
+        if missing:
+            raise BadInput(f"without a SPEC the flags must name --scenarios, --sensors, --trainers and --seeds "
+                           f"(or --repeat); missing {', '.join(missing)}", field=missing[0])
     if args.spec:
         spec = stress.load_spec_file(args.spec, flags)
     elif args.resume and not flags:
         spec = stress.spec_of_folder(args.out)   # `--resume --out DIR` alone continues DIR's own sweep
     else:
         spec = stress.spec_from_mapping(flags, source="flags")
+    # before any cell runs: OUT may be new (made inside a folder that exists) or a sweep's own folder
+    # (--resume continues it); the spec was read first, so a misspelt sweep name is the one line
+    check_outputs([Output("--out", args.out, folder=True)], force=args.force)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     quiet = {"log": None} if args.quiet else {}
     return stress.sweep(spec, args.out, workers=workers, backend=args.backend, resume=args.resume,

@@ -24,8 +24,9 @@ def add_arguments(p):
                         "and training record are logged under NAME (default: the file's stem)")
     p.add_argument("--save", metavar="FILE.rrd",
                    help="where to write the recording (default: DRIVE with .rrd suffix, or DIR/sweep.rrd, "
-                        "which an existing file of that name blocks unless --force)")
-    p.add_argument("--force", action="store_true", help="replace an existing recording of the default name")
+                        "an existing file blocks it unless --force)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing output file (--save, its default name, --png); without it none is replaced")
     sink = p.add_mutually_exclusive_group()
     sink.add_argument("--spawn", action="store_true", help="also open the native Rerun viewer on the recording")
     sink.add_argument("--serve", action="store_true",
@@ -125,6 +126,10 @@ def run(args) -> dict:
         result = {"kind": "drive", "input": str(target), **_summarize(result), "lacks": lacks}
         if args.png:
             result["png"] = viewer.plot_drive_png(drive, args.png, models, show_3d=show_3d)
+    if args.spawn or args.serve:
+        from accelcal.core.outputs import commit
+
+        commit()   # the recording is complete: a Ctrl-C that ends --serve keeps it
     if args.spawn:
         result["spawn"] = viewer.spawn(out)
     if args.serve:

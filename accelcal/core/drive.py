@@ -36,6 +36,7 @@ import pyarrow.parquet as pq
 from accelcal.core import record as _record
 from accelcal.core.atomic import atomic_path
 from accelcal.core.errors import BadInput, did_you_mean, require_file
+from accelcal.core.quality import refuse_implausible
 from accelcal.core.record import DriveRecord
 from accelcal.core.version import __version__
 
@@ -183,8 +184,9 @@ class Drive:
         dt = np.diff(t)
         if (dt <= 0).any():
             i = int(np.argmax(dt <= 0))
-            raise BadInput(f"column 't' is not strictly increasing at row {i + 1} ({t[i]!r} -> {t[i + 1]!r})",
-                           source=where)
+            # plain numbers (a numpy scalar's repr is np.float64(4.99))
+            raise BadInput(f"column 't' is not strictly increasing at row {i + 1} ({float(t[i])!r} -> "
+                           f"{float(t[i + 1])!r})", source=where)
         self._cached_record = _record.build(meta, self.columns, where)   # the metadata's keys, checked once here
         return self
 
@@ -242,7 +244,25 @@ class Drive:
             except Exception:
                 raise BadInput(f"column {name!r} cannot be read as a numeric array", source=where) from None
             columns[name] = col
-        return cls(columns, meta, path).validate(where)
+        drive = cls(columns, meta, path).validate(where)
+        _refuse_implausible(drive.columns, where, declared_range_g(drive.record))
+        return drive
+
+
+def declared_range_g(record: DriveRecord) -> float | None:
+    """The full scale in g the drive's sensor spec declares (``[output] range_g``) where its output clips
+    there (``saturation``, the default); None where it names none (a recording) or simulates no clipping
+    (its output then follows the truth beyond the range)."""
+    sensor = record.sensor
+    out = None if sensor is None else sensor.section("output")
+    g = None if out is None else out.get("range_g")
+    if out is None or not out.get("saturation", True):
+        return None
+    return float(g) if isinstance(g, (int, float)) and not isinstance(g, bool) else None
+
+
+def _refuse_implausible(columns, where: str, range_g: float | None) -> None:
+    refuse_implausible(columns, where, range_g)      # the physical bounds live with the other checks
 
 
 def json_default(obj):
@@ -266,6 +286,9 @@ def parse_mapping(spec: str | Mapping[str, str] | None) -> dict[str, str]:
             if "=" not in part:
                 raise BadInput(f"mapping entry {part!r} is not NAME=SOURCE_COLUMN", field="--map")
             k, v = (s.strip() for s in part.split("=", 1))
+            if k in items:
+                raise BadInput(f"drive column {k!r} is mapped twice ({k}={items[k]} and {k}={v}); map it once",
+                               field="--map")
             items[k] = v
     unknown = [k for k in items if k not in COLUMNS]
     if unknown:
@@ -302,6 +325,10 @@ def mapped_columns(table, mapping: dict, wanted, where: str) -> dict[str, np.nda
         src = mapping.get(name, name if name in names else None)
         if src is None:
             continue
+        if names.count(src) > 1:
+            at = [i + 1 for i, n in enumerate(names) if n == src]
+            raise BadInput(f"the header names column {src!r} {len(at)} times (columns {', '.join(map(str, at))}): "
+                           f"which one is {name!r}? rename one", source=where, field=f"column {src}")
         try:
             out[name] = np.asarray(table.column(src).to_numpy(zero_copy_only=False), dtype=np.float64)
         except (ValueError, TypeError):
@@ -331,7 +358,9 @@ def import_table(path: str | os.PathLike, mapping: str | Mapping[str, str] | Non
     if missing:
         raise BadInput(f"required column {missing[0]!r} not found; map it with --map {missing[0]}=YOUR_COLUMN",
                        source=where)
-    return drive.validate(where)
+    drive.validate(where)
+    _refuse_implausible(drive.columns, where, declared_range_g(drive.record))
+    return drive
 
 
 def load_drive(path, mapping: str | Mapping[str, str] | None = None) -> Drive:

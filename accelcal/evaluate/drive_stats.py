@@ -31,6 +31,7 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
+from accelcal.calib.plot_style import palette
 from accelcal.core.atomic import atomic_path
 from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput
@@ -256,7 +257,8 @@ def report(paths: Sequence[str | os.PathLike], skipped: list | None = None) -> l
 
 
 def plot(stats: Sequence[dict], path: str | os.PathLike) -> Path:
-    """Histograms of speed, longitudinal and lateral acceleration, one line per drive (PNG, atomic)."""
+    """Histograms of speed, longitudinal and lateral acceleration, one line per drive (PNG, atomic):
+    :func:`figure` written to ``path``."""
     import matplotlib  # lazy: 0.38 s at import, only needed with --plot
 
     matplotlib.use("Agg")
@@ -265,26 +267,54 @@ def plot(stats: Sequence[dict], path: str | os.PathLike) -> Path:
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise BadInput(f"--plot {str(path)!r} must end in .png", field="--plot")
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-    panels = (("speed_hist", "speed [m/s]"), ("accel_long_hist", "longitudinal acceleration [m/s^2]"),
-              ("accel_lat_hist", "lateral acceleration [m/s^2]"))
-    for ax, (key, label) in zip(axes, panels):
-        for s in stats:
-            h = s.get(key)
-            if not h:
-                continue
-            edges = np.asarray(h["edges"])
-            frac = np.asarray(h["fraction"])
-            name = f"{s.get('scenario') or Path(s['path'] or '').stem} (seed {s.get('seed')}"
-            name += f", {s['truth_mode']})" if s.get("truth_mode") else ")"
-            ax.stairs(frac * 100.0, edges, label=name)
-        ax.set_xlabel(label)
-        ax.set_ylabel("time share [%]")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.suptitle("What the drives exercise")
-    fig.tight_layout()
+    fig = figure(stats)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=100)
     plt.close(fig)
     return path
+
+
+def drive_label(s: Mapping) -> str:
+    """How the plot names one drive: scenario, seed and truth of a simulated drive; the file and
+    ``recording`` for an imported one (no seed to name)."""
+    stem = Path(s.get("path") or "").stem
+    if s.get("scenario") is None:
+        return f"{stem or 'drive'} (recording{', raw accelerometer' if s.get('accel_source') == 'a_raw' else ''})"
+    name = f"{s['scenario']} (seed {s.get('seed')}" + (f", {s['truth_mode']})" if s.get("truth_mode") else ")")
+    return f"{name} {stem}" if stem and stem != s["scenario"] else name
+
+
+def figure(stats: Sequence[dict]):
+    """The histograms as a matplotlib Figure (unsaved): one colour per drive in every panel (a
+    qualitative palette, never one colour for two drives), one legend below the panels with every
+    drive, and a drive that lacks a panel's quantity (a recording has no speed) says so there."""
+    import matplotlib  # lazy: as in plot
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6 + 0.22 * ((len(stats) + 2) // 3)), layout="constrained")
+    panels = (("speed_hist", "speed [m/s]"), ("accel_long_hist", "longitudinal acceleration [m/s^2]"),
+              ("accel_lat_hist", "lateral acceleration [m/s^2]"))
+    colours = palette(len(stats))
+    labels = [drive_label(s) for s in stats]
+    for ax, (key, label) in zip(axes, panels):
+        missing = []
+        for s, c, name in zip(stats, colours, labels):
+            h = s.get(key)
+            if not h:
+                missing.append(name)
+                continue
+            ax.stairs(np.asarray(h["fraction"]) * 100.0, np.asarray(h["edges"]), color=c, lw=1.3)
+        ax.set_xlabel(label)
+        ax.set_ylabel("time share [%]")
+        ax.set_ylim(bottom=0.0)     # a share of time starts at 0
+        ax.grid(alpha=0.3)
+        if missing:     # named here, so a drive absent from a panel is not taken for a flat line
+            what = "speed (no v column)" if key == "speed_hist" else "this quantity"
+            ax.set_title(f"{what} not in: " + ", ".join(missing), fontsize=8, wrap=True)
+    handles = [Line2D([], [], color=c, lw=2) for c in colours]
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(3, max(1, len(stats))), fontsize=8,
+               frameon=False)
+    fig.suptitle("What the drives exercise (recordings without truth: raw accelerometer x, y)")
+    return fig

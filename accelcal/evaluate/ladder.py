@@ -41,6 +41,7 @@ from accelcal.core.cache import Cache
 from accelcal.core.errors import BadInput, did_you_mean
 from accelcal.core.progress import progress
 from accelcal.core.vocab import TRUTH_MODES
+from accelcal.evaluate.ladder_plot import ladder_figure
 from accelcal.evaluate.pool import WorkerPool
 from accelcal.evaluate.stats import summarize as stat
 from accelcal.sim.pipeline import DEFAULT_TEMPERATURE, TemperatureProfile, generate_drive
@@ -387,33 +388,12 @@ def crossover_line(result: dict) -> str:
 
 
 def plot_ladder(result: dict, path) -> None:
-    """LM/fir with its CI against the nonlinear room, the tie line and the crossover."""
+    """:func:`ladder_figure` written to ``path`` (atomic)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-
-    rs = [r for r in result["rungs"] if r["room"] is not None and r["ci95"] is not None]
-    x = np.array([r["room"] for r in rs])
-    m = np.array([r["lm_over_fir"] for r in rs])
-    lo = m - np.array([r["ci95"][0] for r in rs])
-    hi = np.array([r["ci95"][1] for r in rs]) - m
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    ax.errorbar(x, m, yerr=[lo, hi], fmt="o-", capsize=3, label="LM / fir, mean and 95 % CI")
-    ax.axhline(1.0, color="k", lw=0.8, ls="--", label="tie")
-    c = result["crossover"]
-    if c is not None:
-        ax.axvline(c["room"], color="tab:red", lw=1.0, label=f"crossover {c['room']:.3g}")
-    for r in rs:
-        ax.annotate(f"{r['rung']:g}", (r["room"], r["lm_over_fir"]), textcoords="offset points", xytext=(4, 4),
-                    fontsize=7)
-    # the rungs crowd near 0 on a linear axis: linear below 0.05, logarithmic above
-    ax.set_xscale("symlog", linthresh=0.05, linscale=0.5)
-    ax.set_xlabel(f"nonlinear residual / white noise on {result['spec']['ratio_axis']} (test drive)")
-    ax.set_ylabel("test RMSE, LM / fir")
-    ax.set_title(f"{result['ladder']}: {result['spec']['vary']}", fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    fig = ladder_figure(result)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)

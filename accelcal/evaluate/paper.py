@@ -46,6 +46,7 @@ from accelcal.core.progress import log
 
 from accelcal.calib.api import calibrate
 from accelcal.calib.gauss_newton import STANDARD_RULE, standard_rtol
+from accelcal.calib.plot_style import FLOOR, RAW, TRUTH, legend_beside, log_positive, rolling_rmse, window_samples
 from accelcal.calib.plots import _pyplot, _save, rmse_curve
 from accelcal.calib.online import rescore
 from accelcal.calib.registry import TRAINERS
@@ -351,11 +352,25 @@ def reproduce(seed: int = 0, **kw) -> tuple[dict, object]:
 
 
 def plot_paper(reports: Sequence, result: dict, path, *, max_points: int = 3000) -> None:
-    """Three panels, one colour per method throughout: validation RMSE vs iteration of LM, GN and
-    GD on every seed (first seed bold); the test RMSE of every method on every seed (points) with
-    its mean and 95 % CI (bar); the outputs vs truth on the first seed's test drive (paper Fig. 4)."""
+    """:func:`paper_figure` written to ``path`` (atomic)."""
     plt = _pyplot()
-    fig, ax = plt.subplots(3, 1, figsize=(10, 11))
+    fig = paper_figure(reports, result, max_points=max_points)
+    _save(fig, path)
+    plt.close(fig)
+
+
+def paper_figure(reports: Sequence, result: dict, *, max_points: int = 3000):
+    """Four panels, one colour per method throughout, every legend beside its panel: validation
+    RMSE vs iteration of LM, GN and GD on every seed (first seed bold); the test RMSE of every
+    method on every seed (points) with its mean and 95 % CI (square and bar) and the paper's value
+    (x), each marker in the legend; the outputs vs truth on the first seed's test drive (paper
+    Fig. 4); under it each method's rolling RMSE against the truth, where the outputs that overlap
+    in Fig. 4 come apart. Returns the Figure (unsaved)."""
+    from matplotlib.lines import Line2D
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(4, 1, figsize=(11, 13), layout="constrained",
+                           gridspec_kw={"height_ratios": [1.0, 0.9, 1.0, 0.8]})
     for k, rep in enumerate(reports):
         for name in PAPER_TABLE:
             it, tr, va = rmse_curve(rep.models[name])
@@ -364,39 +379,67 @@ def plot_paper(reports: Sequence, result: dict, path, *, max_points: int = 3000)
                        label=TRAINERS[name].title if k == 0 else None)
     fl = result.get("floor_static", {}).get("mean")
     if fl:
-        ax[0].axhline(fl, color="k", ls="-.", lw=1, label="floor, static (test, mean; not a stop rule)")
+        ax[0].axhline(fl, color=FLOOR, ls="-.", lw=1, label="floor, static (test, mean; not a stop rule)")
     ax[0].set_xscale("log")
     ax[0].set_yscale("log")
-    ax[0].set_xlabel("iteration")
+    ax[0].set_xlabel("iteration (0 drawn at 0.5)")
     ax[0].set_ylabel("validation RMSE [m/s^2]")
-    ax[0].legend(fontsize=8)
-    ax[0].set_title(f"RMSE vs iteration, {len(reports)} seed(s) (first bold; same network, data and initial weights)")
+    legend_beside(ax[0])
+    ax[0].set_title(f"RMSE vs iteration, {len(reports)} seed(s) (first bold; same network, data and initial weights)",
+                    fontsize=10, loc="left")
     for j, row in enumerate(result["rows"]):
+        c = COLORS[row["method"]]
         vals = [v for v in row["rmse_per_seed"] if v is not None]
         jitter = np.linspace(-0.15, 0.15, len(vals)) if len(vals) > 1 else np.zeros(len(vals))
-        ax[1].scatter(j + jitter, vals, color=COLORS[row["method"]], s=14, alpha=0.7)
+        ax[1].scatter(j + jitter, vals, color=c, s=14, alpha=0.7)
         if row["rmse_mean"] is not None:
-            ax[1].errorbar(j + 0.3, row["rmse_mean"], yerr=row["rmse_ci95"] or 0.0, color=COLORS[row["method"]],
-                           fmt="s", capsize=4)
+            ax[1].errorbar(j + 0.3, row["rmse_mean"], yerr=row["rmse_ci95"] or 0.0, color=c, fmt="s", capsize=4)
         if row["paper_rmse"] is not None:
-            ax[1].scatter(j + 0.3, row["paper_rmse"], color=COLORS[row["method"]], marker="x", s=40)
+            # left of the seeds: at the mean's place it hid the square when the two agree
+            ax[1].scatter(j - 0.3, row["paper_rmse"], color=c, marker="x", s=40)
     ax[1].set_xticks(range(len(result["rows"])), [r["method"] for r in result["rows"]])
+    for lab, row in zip(ax[1].get_xticklabels(), result["rows"]):
+        lab.set_color(COLORS[row["method"]])        # the method's colour, as in the other panels
+    ax[1].set_xlim(-0.5, len(result["rows"]) - 0.5)
     ax[1].set_yscale("log")
     ax[1].set_ylabel("test RMSE [m/s^2]")
-    ax[1].set_title("test RMSE per seed (points), mean +/- 95 % CI (square), paper (x)")
+    ax[1].set_title("test RMSE on the independent test drive, per method (colour)", fontsize=10, loc="left")
+    # the markers mean the same for every method: explain them once, in black
+    marks = [Line2D([], [], ls="none", marker="o", ms=4, color="0.2", alpha=0.7),
+             Line2D([], [], ls="-", marker="s", ms=5, color="0.2"),
+             Line2D([], [], ls="none", marker="x", ms=6, color="0.2")]
+    legend_beside(ax[1], marks, ["one seed (point)", f"mean over {len(reports)} seed(s), bar 95 % CI\n"
+                                 "(no bar: one seed)", "the paper's Table 1 value"])
     rep = reports[0]
     t = rep.test["t"]
     step = max(1, len(t) // max_points)
-    ax[2].plot(t[::step], rep.test["raw"][::step, 0], color="0.75", lw=0.8, label="raw accelerometer")
-    ax[2].plot(t[::step], rep.test["truth"][::step, 0], color="k", lw=1.2,
-               label=f"truth ({result.get('scored_against')})")
+    truth = rep.test["truth"][:, 0]
+    ax[2].plot(t[::step], rep.test["raw"][::step, 0], color=RAW, lw=0.8, label="raw accelerometer")
+    ax[2].plot(t[::step], truth[::step], color=TRUTH, lw=1.2, label=f"truth ({result.get('scored_against')})")
+    win = window_samples(t, 1.0)
+    first = {r["method"]: (r["rmse_per_seed"] or [None])[0] for r in result["rows"]}
     for name in reversed(METHODS):   # LM drawn last, on top
-        ax[2].plot(t[::step], rep.test["predictions"][name][::step, 0], color=COLORS[name], lw=0.9,
-                   label=TRAINERS[name].title)
-    ax[2].set_xlabel(f"t [s] (test drive of seed {result['seeds'][0]})")
+        pred = rep.test["predictions"][name][:, 0]
+        ax[2].plot(t[::step], pred[::step], color=COLORS[name], lw=0.9, label=TRAINERS[name].title)
+        rm = first.get(name)
+        ax[3].plot(t[::step], rolling_rmse(pred - truth, win)[::step], color=COLORS[name], lw=0.9,
+                   label=f"{name}: test RMSE {rm:.3g}" if rm is not None else name)
     ax[2].set_ylabel("longitudinal acceleration [m/s^2]")
-    ax[2].legend(fontsize=8, ncol=3)
-    ax[2].set_title("outputs vs truth on the independent test drive (paper Fig. 4)")
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    ax[2].tick_params(labelbottom=False)
+    h, lab = ax[2].get_legend_handles_labels()
+    legend_beside(ax[2], h[:2] + h[2:][::-1], lab[:2] + lab[2:][::-1])     # LM first, as in the table
+    ax[2].set_title("outputs vs truth on the independent test drive (paper Fig. 4)", fontsize=10, loc="left")
+    ax[3].sharex(ax[2])
+    # the floor of the drive drawn here (the first seed's), else the mean over the seeds
+    fl_line = (result.get("per_seed") or [{}])[0].get("floor_static") or fl
+    if fl_line:
+        ax[3].axhline(fl_line, color=FLOOR, ls="-.", lw=1, label=f"floor, static {fl_line:.3g}")
+    log_positive(ax[3], [ln.get_ydata() for ln in ax[3].lines])
+    ax[3].set_ylabel("RMSE [m/s^2]")
+    ax[3].set_xlabel(f"t [s] (test drive of seed {result['seeds'][0]})")
+    ax[3].set_title(f"each output minus truth, RMS over {win * float(np.median(np.diff(t))):.2g} s (log scale; "
+                    "lower is better)", fontsize=10, loc="left")
+    h, lab = ax[3].get_legend_handles_labels()
+    n = len(METHODS)
+    legend_beside(ax[3], h[:n][::-1] + h[n:], lab[:n][::-1] + lab[n:])
+    return fig

@@ -15,8 +15,13 @@ def check_seeds(seeds: Sequence[int]) -> list[int]:
         raise BadInput(f"seeds {seeds!r} are not integers", field="--seeds") from None
     if not out:
         raise BadInput("no seed given", field="--seeds")
-    if any(s < 0 for s in out) or len(set(out)) != len(out):
-        raise BadInput(f"seeds {out} must be distinct and >= 0", field="--seeds")
+    negative = [s for s in out if s < 0]
+    if negative:
+        raise BadInput(f"seed {negative[0]} is negative; seeds are integers >= 0", field="--seeds")
+    twice = next((s for k, s in enumerate(out) if s in out[:k]), None)
+    if twice is not None:
+        raise BadInput(f"seed {twice} is given twice in {','.join(map(str, out))}; each seed is one repeat, "
+                       "name it once", field="--seeds")
     return out
 
 
@@ -27,9 +32,11 @@ def seeds_for(repeat: int | None, seeds: str | None, base: int = 0) -> list[int]
         raise BadInput("give --repeat or --seeds, not both", field="--seeds")
     if seeds is not None:
         try:
-            return check_seeds([int(s) for s in str(seeds).split(",") if s.strip()])
+            parsed = [int(s) for s in str(seeds).split(",") if s.strip()]
         except ValueError:
             raise BadInput(f"seeds {seeds!r} are not a comma list of integers", field="--seeds") from None
+        # outside the try: check_seeds' own BadInput (a ValueError) says what is wrong with the list
+        return check_seeds(parsed)
     if repeat is None:
         return [int(base)]
     if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:

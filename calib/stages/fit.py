@@ -31,6 +31,8 @@ def fit(trainer: Trainer, prep: Prepared) -> tuple[CalibrationModel, float]:
     # the nominal rate (a recording's 1 / median step, or its --resample rate) and the tolerance
     # within which data of another rate is accepted (accelcal.calib.protocol.RATE_RTOL)
     model.info["sample_rate_rtol"] = RATE_RTOL
+    # the units it was trained on: apply refuses another unit unless told (accelcal apply --allow-other-unit)
+    model.info["units"] = [list(u) for u in prep.units]
     if model.map.wants_extension(model):
         model.extension = prep.extension
     if model.calibrates:

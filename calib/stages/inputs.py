@@ -7,7 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from accelcal.core.drive import declared_range_g
 from accelcal.core.errors import BadInput
+from accelcal.core.quality import refuse_implausible
 
 from accelcal.calib import levelling as _levelling
 from accelcal.calib.protocol import drive_name, rates_differ, sample_rate, unit_of
@@ -24,6 +26,33 @@ def training_rate(train) -> float | None:
             raise BadInput(f"sample rate {r:.6g} Hz differs from {known[0][1]:.6g} Hz of {known[0][0]} "
                            "(train on drives of one rate)", source=w, field="t (sample rate)")
     return float(known[0][1])
+
+
+def check_test_rates(train, test, rate: float | None) -> None:
+    """BadInput naming the test drive and both rates when a ``--test`` drive's sample rate is not the
+    training drives' ``rate``: checked before the fit (a model refuses such data when it predicts,
+    :meth:`accelcal.calib.model.CalibrationModel.check_rate`, and a test drive of another rate could
+    otherwise first be taken for the training drive it was simulated as)."""
+    if rate is None:
+        return
+    for j, d in enumerate(test):
+        r = sample_rate(d)
+        if r is not None and rates_differ(r, rate):
+            raise BadInput(f"the test drive is sampled at {r:.6g} Hz, the training drives at {rate:.6g} Hz "
+                           f"({drive_name(train[0], 0)}): a model's delayed inputs and noise level are per sample; "
+                           "resample it (accelcal import --resample) or test on a drive of that rate",
+                           source=drive_name(d, j), field="--test")
+
+
+def check_plausible(drives, first: int = 0, axes=("x", "y", "z")) -> None:
+    """BadInput naming drive, column, row and value for a raw axis beyond what any accelerometer outputs
+    (:func:`accelcal.core.quality.refuse_implausible`: 10x the spec's declared range, else 1000 g). A
+    drive file or a recording is checked when it is read (:meth:`accelcal.core.drive.Drive.load`,
+    :func:`~accelcal.core.drive.import_table`); this is the same check for drives built in memory and
+    handed to :func:`accelcal.calib.api.calibrate`, so no 1e300 reaches a fit (rmse inf, an overflow)."""
+    for i, d in enumerate(drives):
+        cols = {c: d.columns[c] for c in (f"a_raw_{a}" for a in axes) if c in d.columns}
+        refuse_implausible(cols, drive_name(d, first + i), declared_range_g(d.record))
 
 
 def check_units(train, test, allow_other_unit: bool) -> list[tuple[str, int]]:

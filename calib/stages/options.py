@@ -101,7 +101,8 @@ class CalibrateOptions:
         allowed, every row says so (``same_drive``).
     encoder_ends_s : with ``reference="encoder"``, the first and last seconds of each training drive
         left out of training and validation (:func:`accelcal.calib.protocol.encoder_ends`); None: 1 s
-        (``ENCODER_ENDS_S``), 0 keeps them; ``info["encoder_ends"]``.
+        (``ENCODER_ENDS_S``), 0 keeps them; ``info["encoder_ends"]``. A value with another reference is
+        refused (BadInput on ``--encoder-ends``): it would do nothing.
     level : ``none`` | ``gyro``: with ``reference="encoder"``, level the encoder's acceleration by the pitch
         the drive's gyro gives (:mod:`accelcal.calib.levelling`): trained on that specific force estimate
         and scored against the specific force (``info["level"]`` says what it removed per drive).
@@ -187,9 +188,15 @@ def check_device(device) -> str:
 
 
 def _encoder_ends_s(value, reference: str) -> float:
-    """The validated ``encoder_ends_s``: 0 unless the encoder is the reference; None -> ``ENCODER_ENDS_S``."""
+    """The validated ``encoder_ends_s``: None -> ``ENCODER_ENDS_S`` with the encoder reference, else 0; a
+    value with another reference is a BadInput (it would do nothing)."""
     if value is None:
         return ENCODER_ENDS_S if reference == "encoder" else 0.0
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
         raise BadInput(f"must be a number of seconds >= 0, got {value!r}", field="--encoder-ends")
-    return float(value) if reference == "encoder" else 0.0
+    if reference != "encoder":
+        # only the encoder's smoothing derivative is off at a drive's ends: a value here would be ignored
+        raise BadInput(f"{value:g} s leaves the ends of the encoder reference out of training; with reference "
+                       f"{reference!r} it does nothing (give reference encoder, or leave it out)",
+                       field="--encoder-ends")
+    return float(value)

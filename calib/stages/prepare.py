@@ -23,7 +23,7 @@ from accelcal.calib.fir import fir_params
 from accelcal.calib.lsq import Problem
 from accelcal.calib.network import MLP, init_output_lsq, init_weights
 from accelcal.calib.protocol import (DEFAULT_FRACTIONS, FRACTIONS_WITH_TEST, Columns, Part, check_columns, concat,
-                                     drive_name, make_parts, masked_rows, truth_columns)
+                                     drive_name, encoder_ends, make_parts, masked_rows, truth_columns)
 from accelcal.calib.registry import TRAINERS
 from accelcal.calib.stages import inputs
 from accelcal.calib.stages.options import CalibrateOptions
@@ -95,7 +95,11 @@ def prepare(train: Sequence, test: Sequence | None, opts: CalibrateOptions) -> P
     chosen = opts.chosen
     trainer_options = _trainer_options(chosen, opts.options)
     fr = opts.fractions or (FRACTIONS_WITH_TEST if test else DEFAULT_FRACTIONS)
+    inputs.check_plausible(train, 0)
+    inputs.check_plausible(test or [], len(train))
     rate = inputs.training_rate(train)
+    if any(t.name != "none" for t in chosen):   # the raw output ("none") is scored at any rate
+        inputs.check_test_rates(train, test or [], rate)
     units = inputs.check_units(train, test or [], opts.allow_other_unit)
     same = inputs.same_drives(train, test or [], opts.allow_same_drive)
     blocks = _cut(train, test, spec, columns, axes, fr, opts.encoder_ends_s)
@@ -107,7 +111,7 @@ def prepare(train: Sequence, test: Sequence | None, opts: CalibrateOptions) -> P
     # (accelcal.calib.envelope): without it a test drive with larger accelerations than the
     # training drive sends the tanh units where no data constrained them.
     net = MLP((spec.n_inputs, *opts.hidden, len(axes)), skip=opts.skip, clamp=True, fixed_skip=opts.skip)
-    _check_sizes(net, chosen, blocks, train, spec, axes)
+    _check_sizes(net, chosen, blocks, train, spec, axes, columns, opts.encoder_ends_s)
     groups = ((_offsets.labels(train, blocks.train_parts), _offsets.labels(train, blocks.val_parts))
               if opts.drive_offsets else (None, None))
     ctx, extension = _context(net, blocks, train, spec, opts, groups)
@@ -145,17 +149,27 @@ def _cut(train, test, spec: FeatureSpec, columns: Columns, axes, fractions, ends
                   test_parts, test_drives, concat(test_parts))
 
 
-def _check_sizes(net: MLP, chosen: Sequence[Trainer], blocks: Blocks, train, spec: FeatureSpec, axes) -> None:
+def _check_sizes(net: MLP, chosen: Sequence[Trainer], blocks: Blocks, train, spec: FeatureSpec, axes,
+                 columns: Columns | None = None, ends_s: float = 0.0) -> None:
     n_train, n_out = len(blocks.tr["t"]), net.n_out
+    network = any(t.shared_network for t in chosen)
     # a linear calibration has 4 coefficients per output (3 axes and an offset)
-    need = net.n_params if any(t.shared_network for t in chosen) else 4 * n_out
+    need = net.n_params if network else 4 * n_out
     if n_train * n_out < need:
         left = sum(masked_rows(d, spec, axes) for d in train)
         why = (f"; {left} rows were left out because a raw axis sits at its rail (clipped: the part's range is "
                "too small for the drive)" if left else "")
-        raise BadInput(f"{n_train} training samples x {n_out} outputs are too few for the "
-                       f"{net.n_params} parameters of a {net.sizes} network (need at least as many residuals "
-                       f"as parameters){why}", source=drive_name(train[0], 0), field="rows")
+        ends = [None if columns is None else encoder_ends(d, columns, ends_s) for d in train]
+        cut = sum(int((~e).sum()) for e in ends if e is not None)
+        if cut:   # what --encoder-ends left out, which is the likelier cause than the model's size
+            rows = sum(len(e) for e in ends if e is not None)
+            why += (f"; --encoder-ends {ends_s:g} left out {cut} of the {rows} rows ({ends_s:g} s at each end of "
+                    "every training drive): give a smaller value or longer drives")
+        what = (f"the {net.n_params} parameters of a {net.sizes} network" if network else
+                f"a linear calibration's {need} coefficients (at least 4 per output: 3 axes and an offset)")
+        raise BadInput(f"{n_train} training samples x {n_out} outputs are too few for {what} (need at least as "
+                       f"many residuals as parameters){why}", source=drive_name(train[0], 0),
+                       field="--encoder-ends" if cut else "rows")
     if len(blocks.te["t"]) == 0:
         raise BadInput("the test block is empty (drive too short); give --test DRIVE or a longer drive",
                        source=drive_name(train[0], 0), field="rows")

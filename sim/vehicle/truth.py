@@ -11,8 +11,9 @@ Two modes (``compute_truth(ref, mode)``):
     frame, f = R^T (a_O - g) + alpha x r + omega x (omega x r) (Groves, *Principles of
     GNSS, Inertial and Multisensor Integrated Navigation Systems*, 2nd ed., eq. 2.165
     with the lever-arm terms of eq. 2.71), sideslip included because the velocity comes
-    from the x, y splines, not from heading. Road level and flat: no pitch, roll, bounce
-    or tyre effects. Exact to rounding.
+    from the x, y splines, not from heading. A rigid car: no suspension or tyre effects; level
+    on a flat road, on the surface of a graded or banked one (:func:`_follow_road`), or at the
+    height and tilt a trajectory file gives (``pose``, :mod:`accelcal.sim.vehicle.pose`). Exact to rounding.
 
     Speed: instead of one ``mj_inverse`` per sample (Python loop, ~10 us each), a
     *replay model* holds ``BATCH`` independent copies of the chassis (free joint, same
@@ -53,6 +54,7 @@ from accelcal.sim.path import road as _road
 from accelcal.sim.path import spline as _spline
 from accelcal.sim.vehicle import tyre as _tyre
 from accelcal.sim.vehicle.attitude import euler_zyx
+from accelcal.sim.vehicle.pose import BodyPose, body_rates as _body_rates, quat_zyx as _quat_zyx
 from accelcal.sim.vehicle import car as _vehicle
 from accelcal.sim.path.reference import ReferencePath
 
@@ -122,11 +124,13 @@ class Truth:
 def compute_truth(ref: ReferencePath, mode: str = "kinematic", *, physics_hz: float = 1000.0,
                   vehicle: _vehicle.VehicleConfig | _vehicle.Vehicle | None = None,
                   control_hz: float = DEFAULT_CONTROL_HZ, bounds: TrackingBounds | None = None,
-                  log: dict | None = None) -> Truth:
+                  log: dict | None = None, pose: BodyPose | None = None) -> Truth:
     """Truth of a drive along ``ref`` (see the module docstring for the two modes).
 
     ``log`` (dynamic mode, diagnostics): a dict that receives the run's initial state and control
-    vectors (:func:`accelcal.sim.vehicle.control.run`) and its model copy (``model``)."""
+    vectors (:func:`accelcal.sim.vehicle.control.run`) and its model copy (``model``). ``pose``
+    (kinematic mode, on a flat road): the chassis's height and tilt at ``ref``'s instants, prescribed
+    in place of a level car (a trajectory file's full pose, :mod:`accelcal.sim.trajectory`)."""
     if mode not in TRUTH_MODES:
         raise BadInput(f"truth mode {mode!r} is not one of {', '.join(TRUTH_MODES)}", field="truth")
     if not isinstance(ref, ReferencePath):
@@ -138,8 +142,10 @@ def compute_truth(ref: ReferencePath, mode: str = "kinematic", *, physics_hz: fl
     spl = _spline.fit(ref)
     t = _spline.physics_times(spl.duration, physics_hz) + float(ref.t[0])
     road = _road_spec(ref)
+    if pose is not None and (mode != "kinematic" or road is not None):
+        raise BadInput("a prescribed pose needs the kinematic truth on a flat road", field="truth")
     if mode == "kinematic":
-        return _kinematic(spl, t, veh, physics_hz, road, ref)
+        return _kinematic(spl, t, veh, physics_hz, road, ref, pose)
     return _dynamic(spl, t, veh, physics_hz, control_hz, bounds or TrackingBounds(), road, ref, log)
 
 
@@ -169,31 +175,6 @@ def _realise_road(spec, ref: ReferencePath, s_min: float, s_max: float):
 def _arc_length(speed: np.ndarray, dt: float, zero_at: int = 0) -> np.ndarray:
     s = _cumtrapz(speed, dt)
     return s - s[zero_at]
-
-
-def _quat_zyx(yaw, pitch, roll) -> np.ndarray:
-    """World-from-body quaternions (w, x, y, z) of z-y-x Euler angles (Diebel 2006, eq. 297)."""
-    cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-    cp, sp = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
-    cr, sr = np.cos(0.5 * roll), np.sin(0.5 * roll)
-    return np.stack([cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr,
-                     cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr], axis=1)
-
-
-def _body_rates(roll, pitch, d_roll, d_pitch, d_yaw, dd_roll, dd_pitch, dd_yaw):
-    """Body angular velocity and acceleration of z-y-x Euler angles and their derivatives.
-
-    omega = (phi' - psi' s_theta, theta' c_phi + psi' c_theta s_phi, -theta' s_phi + psi' c_theta c_phi)
-    (Diebel 2006, eq. 301 transposed to body rates); alpha is its time derivative term by term (the
-    body-frame derivative of omega equals its inertial derivative, since omega x omega = 0)."""
-    sf, cf, st, ct = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
-    w = np.stack([d_roll - d_yaw * st, d_pitch * cf + d_yaw * ct * sf, -d_pitch * sf + d_yaw * ct * cf], axis=1)
-    a = np.stack([
-        dd_roll - dd_yaw * st - d_yaw * d_pitch * ct,
-        dd_pitch * cf - d_pitch * d_roll * sf + dd_yaw * ct * sf - d_yaw * d_pitch * st * sf + d_yaw * d_roll * ct * cf,
-        -dd_pitch * sf - d_pitch * d_roll * cf + dd_yaw * ct * cf - d_yaw * d_pitch * st * cf - d_yaw * d_roll * ct * sf,
-    ], axis=1)
-    return w, a
 
 
 # -- kinematic -------------------------------------------------------------------
@@ -250,7 +231,7 @@ def _replay(veh: _vehicle.Vehicle, qpos: np.ndarray, qvel: np.ndarray, qacc: np.
     return out
 
 
-def _kinematic(spl, t, veh, hz, road=None, ref=None) -> Truth:
+def _kinematic(spl, t, veh, hz, road=None, ref=None, pose=None) -> Truth:
     p = veh.params
     smp = spl.sample(t)
     n = len(t)
@@ -271,6 +252,14 @@ def _kinematic(spl, t, veh, hz, road=None, ref=None) -> Truth:
     extra, surface, climb = {}, {}, 1.0
     if road is not None:
         extra, surface, climb = _follow_road(qpos, qvel, qacc, smp, t, hz, p, road, ref)
+    if pose is not None:  # the given height and tilt of the chassis (BodyPose), not a level car
+        ps = pose.sample(t)
+        qpos[:, 2], qvel[:, 2], qacc[:, 2] = ps.z
+        qpos[:, 3:7] = _quat_zyx(smp.yaw, ps.pitch[0], ps.roll[0])
+        qvel[:, 3:6], qacc[:, 3:6] = _body_rates(ps.roll[0], ps.pitch[0], ps.roll[1], ps.pitch[1], smp.yaw_rate,
+                                                 ps.roll[2], ps.pitch[2], smp.yaw_acc)
+        # the wheel rolls the slope's length, as on a road's grade (_follow_road)
+        climb = np.sqrt(1.0 + (ps.z[1] / np.maximum(smp.speed, 0.5)) ** 2)
     sd = _replay(veh, qpos, qvel, qacc)
     f, w, quat, pos = sd[:, 0:3], sd[:, 3:6], sd[:, 6:10], sd[:, 10:13]
     u, _ = smp.body_velocity()

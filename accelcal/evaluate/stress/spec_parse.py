@@ -258,12 +258,14 @@ def parse_seeds_flag(text: str, bad=None):
             return [int(s) for s in t.split(",") if s.strip()]
         if ":" in t:
             a, b = (int(s) for s in t.split(":", 1))
-            if a > b:
-                raise bad("seeds", f"range {t!r} has start > stop")
-            return list(range(a, b))
-        return int(t)
+        else:
+            return int(t)
     except ValueError:
         raise bad("seeds", f"{text!r} is not a count N, a range A:B or a list a,b,c of integers") from None
+    # outside the try: BadInput is a ValueError, and its own message must not be swallowed by the one above
+    if a > b:
+        raise bad("seeds", f"range {t!r} has start > stop")
+    return list(range(a, b))
 
 
 def _num(x) -> bool:
