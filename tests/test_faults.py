@@ -4,7 +4,6 @@ pre-existing output unchanged, with nothing new left in the workspace. Then the 
 one by one: data loss, optimistic scores, recordings, `apply --json`, beats_floor."""
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -18,11 +17,11 @@ import pytest
 from accelcal.cli import main
 from accelcal.core.drive import Drive
 from accelcal.sim.pipeline import generate_drive
+from faultcase import md5s, run_case
 
 
 def _md5s(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.md5(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file() and "cache" not in p.parts}
+    return md5s(folder, skip_cache=True)
 
 
 def _to_csv(drive: Drive, path: Path, columns=("t", "a_raw_x", "a_raw_y", "a_raw_z", "f_band_x", "f_band_y",
@@ -132,19 +131,7 @@ CASES = [
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_fault(ws, capsys, case):
-    _, argv, code, names = case
-    argv = [a.replace("{ws}", str(ws)) for a in argv]
-    before = _md5s(ws)
-    try:
-        rc = main([*argv, "--quiet"])
-    except SystemExit as exc:      # argparse's own usage errors
-        rc = exc.code
-    out, err = capsys.readouterr()
-    lines = [x for x in err.strip().splitlines() if x.strip()]
-    assert rc == code, err
-    assert len(lines) == 1 and "Traceback" not in err, err
-    assert names in lines[0], lines[0]
-    assert _md5s(ws) == before        # every input and pre-existing output as it was; nothing new
+    run_case(main, ws, capsys, case)
 
 
 def test_there_are_at_least_forty_cases():

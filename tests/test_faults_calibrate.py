@@ -4,7 +4,6 @@ runs the CLI in-process and asserts its exit code, one line on stderr naming the
 and the md5 of every pre-existing file unchanged (nothing new either)."""
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
@@ -12,11 +11,11 @@ import pytest
 
 from accelcal.cli import main
 from accelcal.sim.pipeline import generate_drive
+from faultcase import md5s, run_case
 
 
 def _md5s(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.md5(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file() and "cache" not in p.parts}
+    return md5s(folder, skip_cache=True)
 
 
 @pytest.fixture(scope="module")
@@ -80,19 +79,7 @@ CASES = [
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_fault(ws, capsys, case):
-    _, argv, code, names = case
-    argv = [a.replace("{ws}", str(ws)) for a in argv]
-    before = _md5s(ws)
-    try:
-        rc = main([*argv, "--quiet"])
-    except SystemExit as exc:      # argparse's own usage errors
-        rc = exc.code
-    out, err = capsys.readouterr()
-    lines = [x for x in err.strip().splitlines() if x.strip()]
-    assert rc == code, err
-    assert len(lines) == 1 and "Traceback" not in err, err
-    assert names in lines[0], lines[0]
-    assert _md5s(ws) == before        # every input and pre-existing output as it was; nothing new
+    run_case(main, ws, capsys, case)
 
 
 def test_apply_other_unit_when_allowed(ws, tmp_path, capsys):

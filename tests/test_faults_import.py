@@ -4,7 +4,6 @@ dropped samples, plain numbers in messages. Each refusal: exit 2, one line on st
 file / column / row / value or the flag, every pre-existing file's md5 unchanged, no output written."""
 from __future__ import annotations
 
-import hashlib
 import json
 import re
 from pathlib import Path
@@ -16,13 +15,13 @@ import pytest
 
 from accelcal.calib.synthetic import synthetic_drive
 from accelcal.cli import main
+from faultcase import md5s
 
 RAW = ("t", "a_raw_x", "a_raw_y", "a_raw_z")
 
 
 def _md5s(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.md5(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return md5s(folder)
 
 
 def _csv(path: Path, cols: dict) -> Path:

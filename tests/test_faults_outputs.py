@@ -6,7 +6,6 @@ named the wrong thing. Each case: the exit code, one line on stderr naming the f
 and the md5 of every pre-existing file in the workspace unchanged."""
 from __future__ import annotations
 
-import hashlib
 import os
 import signal
 import subprocess
@@ -20,11 +19,11 @@ import pyarrow.csv as pcsv
 import pytest
 
 from accelcal.cli import main
+from faultcase import md5s
 
 
 def _md5s(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.md5(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return md5s(folder)
 
 
 @pytest.fixture(scope="module")

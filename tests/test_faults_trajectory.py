@@ -4,7 +4,6 @@ are each exit 2 with one line on stderr naming the file, the column or flag and 
 every file in the folder as it was (main 77d1fa2 simulated a level car from each and exited 0)."""
 from __future__ import annotations
 
-import hashlib
 import math
 from pathlib import Path
 
@@ -14,6 +13,7 @@ import pyarrow.csv as pcsv
 import pytest
 
 from accelcal.cli import main
+from faultcase import md5s
 
 
 def _quat_pitch_roll(pitch, roll):
@@ -24,8 +24,7 @@ def _quat_pitch_roll(pitch, roll):
 
 
 def _md5s(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.md5(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return md5s(folder)
 
 
 def _pose(pitch=0.02, roll=0.0, dz=0.0):
