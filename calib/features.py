@@ -5,7 +5,7 @@ a_e(k) = f(n(k), a_o(k), a_o(k-1)): an assumed white-noise input n(k) (drawn
 from an explicit seed, standard normal), the raw output a_o(k) and its previous
 sample a_o(k-1) of each calibrated axis. Other sets add tapped delays on any of
 the three raw axes, the sensor temperature and (optionally) the angular rates: the gyro's
-output ``w_raw_*`` when the drive has it (a part with a gyro), else the drive's ``w_true_*``.
+output ``w_raw_*`` (a drive of a part without a gyro is refused: its ``w_true_*`` is truth).
 
 Feature strings: a preset name (``paper``, ``taps``, ``full``, ``full+gyro``)
 or a custom list ``"x:0,1,2;y:0;z:0;temp;gyro;noise"`` (delays in samples).
@@ -26,7 +26,7 @@ PRESETS = {
     "paper": "n(k), a_o(k), a_o(k-1) of each calibrated axis (paper eq. 14)",
     "taps": "a_o(k), a_o(k-1) of all three axes (cross-axis terms for misalignment)",
     "full": "a_o(k), a_o(k-1) of all three axes and the sensor temperature",
-    "full+gyro": "'full' plus the three angular rates (the gyro's w_raw_* when the drive has them, else w_true_*)",
+    "full+gyro": "'full' plus the three angular rates of the part's gyro (w_raw_*; a part without a gyro is refused)",
 }
 
 
@@ -119,11 +119,17 @@ class FeatureSpec:
 
 
 def gyro_columns(drive=None) -> list[str]:
-    """The rate columns the gyro inputs read: the gyro's output ``w_raw_*`` when ``drive`` has all
-    three (what a real car's IMU gives the calibrator), else the truth ``w_true_*``."""
-    if drive is not None and all(f"w_raw_{a}" in drive for a in AXES):
-        return [f"w_raw_{a}" for a in AXES]
-    return [f"w_true_{a}" for a in AXES]
+    """The rate columns the gyro inputs read: the gyro's output ``w_raw_*``, what a real car's IMU gives
+    the calibrator. A drive without them (a part with no gyro) is bad input: the true rate ``w_true_*``
+    is the simulator's truth, which no calibrator may read (issue 37: the feature set silently read it)."""
+    cols = [f"w_raw_{a}" for a in AXES]
+    if drive is not None and not all(c in drive for c in cols):
+        sensor = drive.record.sensor
+        part = f"the {sensor.name} preset" if sensor is not None and sensor.name else "its part"
+        raise BadInput(f"the features read the gyro ({', '.join(cols)}), and this drive has none ({part} has no "
+                       "gyro): use a feature set without it (e.g. --features full)", field="--features",
+                       source=str(drive.path) if getattr(drive, "path", None) else None)
+    return cols
 
 
 def delay(col: np.ndarray, k: int) -> np.ndarray:

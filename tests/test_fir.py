@@ -10,6 +10,7 @@ from accelcal.calib.api import calibrate
 from accelcal.calib.features import resolve
 from accelcal.calib.metrics import rmse
 from accelcal.calib.model import CalibrationModel
+from accelcal.core.drive import Drive
 from accelcal.calib.synthetic import synthetic_drive
 
 N = 3000
@@ -36,6 +37,8 @@ def lstsq_oracle(drive, features, axes, seed=0):
 @pytest.mark.parametrize("features,axes", [("paper", "x"), ("paper", "xz"), ("taps", "xyz"),
                                            ("full+gyro", "xyz"), ("x:0,1,2,5;z:0,3;temp;noise", "xy")])
 def test_fir_is_least_squares_on_the_networks_inputs(drive, features, axes):
+    if "gyro" in features:      # a part with a (perfect) gyro: the gyro features read w_raw_*, never the truth
+        drive = Drive({**drive.columns, **{f"w_raw_{a}": drive[f"w_true_{a}"].copy() for a in "xyz"}}, drive.meta)
     rep = calibrate([drive], trainers="fir,linear", features=features, axes=axes, seed=2)
     model = rep.models["fir"]
     assert model.feature_spec == resolve(features, tuple(axes), 2).to_dict()   # the network's inputs

@@ -83,8 +83,21 @@ def test_full_gyro_features_use_w_raw_when_present():
     spec = resolve("full+gyro", ("x",))
     x = spec.matrix(d)
     assert np.array_equal(x[:, -3:], _stack(d, "w_raw"))
-    bare = generate_drive("skidpad", sensor="paper", duration=6, seed=2)   # no gyro: the truth
-    assert np.array_equal(spec.matrix(bare)[:, -3:], _stack(bare, "w_true"))
+    bare = generate_drive("skidpad", sensor="paper", duration=6, seed=2)   # no gyro: refused, never the truth
+    with pytest.raises(BadInput, match="paper preset has no gyro"):
+        spec.matrix(bare)
+
+
+def test_full_gyro_on_a_part_without_a_gyro_exits_2_naming_the_feature_and_the_preset(tmp_path, capsys):
+    """Issue 37: full+gyro on adxl355 and paper read the true rate w_true_* silently; now exit 2, one line."""
+    for preset in ("adxl355", "paper"):
+        path = tmp_path / f"{preset}.parquet"
+        generate_drive("skidpad", sensor=preset, duration=6, seed=2).save(path)
+        rc = main(["calibrate", str(path), "--features", "full+gyro", "--trainer", "linear", "--quiet"])
+        err = capsys.readouterr().err
+        lines = [x for x in err.splitlines() if x.strip()]
+        assert rc == 2 and len(lines) == 1, err
+        assert "--features" in lines[0] and f"{preset} preset has no gyro" in lines[0], lines[0]
 
 
 def test_allan_reports_gyro_nbk_short(capsys):

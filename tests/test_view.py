@@ -199,8 +199,9 @@ def test_bad_inputs_exit_2(tmp_path, capsys, drive_file, drive):
 def test_model_for_another_feature_set_exits_2(tmp_path, capsys, drive, drive_file):
     from accelcal.calib.api import calibrate
 
-    # trained with the gyro features: a recording without w_true_* cannot feed it
-    model = calibrate([drive], trainers=("lm",), features="full+gyro", axes=("x",), seed=0,
+    # trained with the gyro features on a part with a gyro: a recording without w_raw_* cannot feed it
+    gyro = Drive({**drive.columns, **{f"w_raw_{a}": drive[f"w_true_{a}"].copy() for a in "xyz"}}, drive.meta)
+    model = calibrate([gyro], trainers=("lm",), features="full+gyro", axes=("x",), seed=0,
                       options={"lm": {"epochs": 2}}).models["lm"]
     model.save(tmp_path / "gyro.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a model")

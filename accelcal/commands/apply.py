@@ -62,9 +62,8 @@ def run(args):
     check_method(args.online)
     drive = load_drive(args.data, args.map)
     gravity = parse_gravity(args.gravity, [drive])
-    # the calibrator sees the drive without its truth (accelcal.core.record.calib_view) but for what the
-    # model's features read by design (``full+gyro`` on a part without a gyro: w_true_*); the truth is
-    # this command's, for the scores below
+    # the calibrator sees the drive without its truth (accelcal.core.record.calib_view); the truth is this
+    # command's, for the scores below (gyro features on a part without a gyro are refused, never fed w_true_*)
     view = calib_view(drive, keep=tuple(model.spec.required_columns(drive)))
     # checks columns, the sample rate and the online state: nothing is written before
     cols = apply(model, view, online=args.online, gravity=gravity, allow_other_unit=args.allow_other_unit)
