@@ -298,8 +298,6 @@ def run(args):
     out = {**report.to_dict(), **summary.to_dict()}
     if args.save:
         first = next(iter(report.models))
-        # the units it was trained on, which `accelcal apply` checks the data's against (CalibrationModel.units)
-        report.models[first].info["units"] = report.info["units"]
         report.models[first].save(args.save)
         out["saved"] = {"path": str(args.save), "trainer": first, "seed": seeds[0]}
     if args.plot:
