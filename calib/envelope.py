@@ -54,13 +54,15 @@ def outside(Z: np.ndarray, checked: np.ndarray) -> np.ndarray:
 
 
 def summary(Z: np.ndarray, checked: np.ndarray, names) -> dict:
-    """``{"pct": % of rows with any checked input outside, "inputs": {name: % of rows}}`` (inputs
-    with none outside left out), for the JSON and the warning of ``accelcal apply``."""
+    """``{"pct": % of rows with any checked input outside, "inputs": {name: % of rows}, "rows": (n,) bool}``
+    (inputs with none outside left out; ``rows`` marks the rows outside, for the error there), for the
+    JSON and the warning of ``accelcal apply``."""
     out = outside(Z, checked)
     n = max(len(out), 1)
-    pct = 100.0 * float(out.any(axis=1).sum()) / n
+    rows = out.any(axis=1)
+    pct = 100.0 * float(rows.sum()) / n
     inputs = {str(c): 100.0 * float(k) / n for c, k in zip(names, out.sum(axis=0)) if k}
-    return {"pct": pct, "inputs": inputs}
+    return {"pct": pct, "inputs": inputs, "rows": rows}
 
 
 def extend(y: np.ndarray, Z: np.ndarray, L: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ sample a_o(k-1) of each calibrated axis. Other sets add tapped delays on any of
 the three raw axes, the sensor temperature and (optionally) the angular rates: the gyro's
 output ``w_raw_*`` (a drive of a part without a gyro is refused: its ``w_true_*`` is truth).
 
-Feature strings: a preset name (``paper``, ``taps``, ``full``, ``full+gyro``)
+Feature strings: a preset name (``xyz``, ``paper``, ``taps``, ``full``, ``full+gyro``)
 or a custom list ``"x:0,1,2;y:0;z:0;temp;gyro;noise"`` (delays in samples).
 
 The first samples of a drive have no history: delayed inputs repeat the first
@@ -23,11 +23,24 @@ from accelcal.core.errors import BadInput, did_you_mean
 from accelcal.core.vocab import AXES
 
 PRESETS = {
+    "xyz": "a_o(k) of all three axes: the linear calibration's own inputs (the plain command's default)",
     "paper": "n(k), a_o(k), a_o(k-1) of each calibrated axis (paper eq. 14)",
     "taps": "a_o(k), a_o(k-1) of all three axes (cross-axis terms for misalignment)",
     "full": "a_o(k), a_o(k-1) of all three axes and the sensor temperature",
     "full+gyro": "'full' plus the three angular rates of the part's gyro (w_raw_*; a part without a gyro is refused)",
 }
+
+
+#: the plain ``accelcal calibrate``'s inputs and axes, chosen by measurement (benchmarks/defaults.py, issue 37:
+#: 12 train/test pairs of every shipped preset x 5 weight seeds): with the paper's own (``paper``, ``--axes x``:
+#: a_o(k), a_o(k-1) of x alone) LM made 2 of 11 rows worse than raw (iim42652 slalom -> merge 0.196 against raw
+#: 0.104: the slalom never moves x, and x alone cannot tell the merge's x from a misalignment), where the three
+#: current axes put it on the linear calibration's inputs, which it then never does much worse than (LM / fir
+#: 95th percentile 1.04). The Python API keeps the paper's defaults (``calibrate(features="paper", axes="x")``,
+#: the reference implementation of the method); ``calibrate(train, features=PLAIN_FEATURES, axes=PLAIN_AXES)``
+#: is the plain command.
+PLAIN_FEATURES = "xyz"
+PLAIN_AXES = "xyz"
 
 
 @dataclass(frozen=True)
@@ -152,6 +165,8 @@ def resolve(features: "str | FeatureSpec | dict", axes: tuple[str, ...], seed: i
     name = features.strip()
     if name == "paper":
         return FeatureSpec("paper", {a: (0, 1) for a in axes}, noise=True, noise_seed=seed)
+    if name == "xyz":
+        return FeatureSpec("xyz", {a: (0,) for a in AXES})
     if name == "taps":
         return FeatureSpec("taps", {a: (0, 1) for a in AXES})
     if name == "full":

@@ -21,21 +21,9 @@ import numpy as np
 import torch
 
 from accelcal.calib.model import CalibrationModel
-from accelcal.calib.network import MLP, init_output_lsq
+from accelcal.calib.linear_part import fir_params
+from accelcal.calib.network import MLP
 from accelcal.calib.trainer import FitContext, Trainer
-
-
-def fir_params(X: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
-    """Flat weights of ``MLP((n_in, n_out))`` (W row-major, then b) = the least-squares fit of
-    the targets ``T`` (n, n_out) on ``[1, X]`` (n, n_in), both normalized."""
-    n_in, n_out = X.shape[1], T.shape[1]
-    # the skip branch of init_output_lsq on a network whose only layer is then zeroed:
-    # p = [W_L = 0, b_L, S], S and b_L being the residual network's fixed linear part
-    with_skip = MLP((n_in, n_out), skip=True)
-    p = init_output_lsq(with_skip, torch.zeros(with_skip.n_params, dtype=X.dtype, device=X.device), X, T)
-    b = p[with_skip.n_layer_params - n_out:with_skip.n_layer_params]
-    S = with_skip.skip_weights(p)
-    return torch.cat([S.reshape(-1), b])
 
 
 def fit_fir(ctx: FitContext, options: None) -> CalibrationModel:

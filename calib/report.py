@@ -125,6 +125,11 @@ class CalibrationReport:
         if any(r.get("same_drive") for r in self.rows):
             lines.append("SAME DRIVE: the test drive is a training drive (--allow-same-drive): these are rows the fit "
                          "has seen, not a new drive")
+        out = [r for r in self.rows if r.get("rmse_out_of_envelope") is not None and r.get("rmse_in_envelope") is not None]
+        if out:
+            lines.append("OUT OF ENVELOPE (test rows with an input beyond the training range; rmse there / inside): " +
+                         ", ".join(f"{r['trainer']} {r['axis']} {r['out_of_envelope_pct']:.0f} % "
+                                   f"{r['rmse_out_of_envelope']:.3g} / {r['rmse_in_envelope']:.3g}" for r in out))
         if any(r.get("beats_floor") for r in self.rows):
             lines.append("BEATS-FLOOR: below floor_fi, which the unit's true parameters and the best linear filter "
                          "reach: the calibrator learned the drive's signal (its few acceleration levels), not the "

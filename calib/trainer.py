@@ -19,7 +19,7 @@ import torch
 
 from accelcal.core.errors import BadInput
 
-from accelcal.calib import drive_offsets
+from accelcal.calib import drive_offsets, linear_part
 from accelcal.calib.features import MinMax, resolve
 from accelcal.calib.lsq import Problem, TrainResult
 from accelcal.calib.model import CalibrationModel
@@ -56,13 +56,19 @@ class FitContext:
         params = result.params.detach().cpu().numpy().astype(np.float64)
         if not np.isfinite(params).all():
             raise RuntimeError(f"trainer {self.trainer!r} returned non-finite weights")
+        sizes, skip, info = self.net.sizes, self.net.skip, {"options": result.info.get("options"),
+                                                            "solve_fallbacks": result.info.get("solve_fallbacks")}
+        if self.net.skip and self.net.fixed_skip and len(self.net.sizes) > 2:
+            # a residual network is kept only where it beats its own linear part on the validation rows
+            linear = linear_part.fir_params(self.within(self.train.X), self.within(self.train.T)).detach().cpu().numpy()
+            use_linear, info["linear_part"] = linear_part.choose(self.net, params, linear, self.val)
+            if use_linear:
+                sizes, skip, params = (self.net.n_in, self.net.n_out), False, linear.astype(np.float64)
         return CalibrationModel(kind="mlp", trainer=self.trainer, axes=self.axes, feature_spec=self.feature_spec,
-                                reference=self.reference, sizes=self.net.sizes, skip=self.net.skip,
+                                reference=self.reference, sizes=sizes, skip=skip,
                                 clamp=self.net.clamp, params=params, x_norm=self.x_norm, y_norm=self.y_norm,
                                 record=result.record, stop_reason=result.stop_reason,
-                                iterations=result.iterations, best_iteration=result.best_iteration,
-                                info={"options": result.info.get("options"),
-                                      "solve_fallbacks": result.info.get("solve_fallbacks")})
+                                iterations=result.iterations, best_iteration=result.best_iteration, info=info)
 
     def linear_model(self, coef: np.ndarray, stop_reason: str = "closed_form") -> CalibrationModel:
         """A linear calibration of the three raw axes (``kind="linear"``): ``coef`` (n_out, 4),

@@ -112,6 +112,10 @@ def held_out_offsets(train, val) -> np.ndarray | None:
     return np.stack(out) if len(out) >= 2 else None
 
 
+#: the smallest residual std (normalized units) a band weights by: 1e-12 of the [-1, 1] target range
+SIGMA_FLOOR = 1e-12
+
+
 def _jacobians(net: MLP, p: np.ndarray, Z: np.ndarray):
     """Per chunk of rows of ``Z``: d y / d p as (P, c, n_out)."""
     pt = torch.as_tensor(p, dtype=torch.float64)
@@ -133,7 +137,9 @@ def network_cov(net: MLP, p: np.ndarray, Z: np.ndarray, sigma: np.ndarray,
     :mod:`accelcal.calib.drive_offsets` (eq. 2): the map's parameters given free offsets."""
     P = net.n_params
     A = np.zeros((P, P))
-    w = 1.0 / np.maximum(np.asarray(sigma, dtype=np.float64), 1e-300)
+    # sigma is in normalized output units (targets in [-1, 1]): below SIGMA_FLOOR it is rounding (an ideal part
+    # fits exactly), and weights of 1/1e-300 overflow J^T W J to inf, then eigh fails
+    w = 1.0 / np.maximum(np.asarray(sigma, dtype=np.float64), SIGMA_FLOOR)
     K = 0 if groups is None else int(groups.max()) + 1
     S = np.zeros((P, K, net.n_out))
     s = 0

@@ -12,6 +12,11 @@ from accelcal.core.drive import Drive
 from accelcal.calib.synthetic import synthetic_drive
 
 
+#: the paper's protocol (the plain command's defaults are the three axes' inputs and axes, issue 37): these
+#: tests are of the command's mechanics on one axis, written for it
+PAPER = ["--features", "paper", "--axes", "x"]
+
+
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("calib")
@@ -37,7 +42,7 @@ def test_calibrate_json_shape_save_apply(files, capsys, tmp_path):
     plot = tmp_path / "c.png"
     rc, res, _ = run_json(capsys, ["calibrate", str(files / "train.parquet"), "--trainer", "lm,linear",
                                    "--test", str(files / "test.parquet"), "--save", str(model),
-                                   "--plot", str(plot), "--epochs", "30"])
+                                   "--plot", str(plot), "--epochs", "30", *PAPER])
     assert rc == 0
     rows = res["results"]
     assert [(r["trainer"], r["axis"]) for r in rows] == [("lm", "x"), ("linear", "x")]
@@ -98,7 +103,7 @@ def test_bad_data_exit_2(files, capsys, tmp_path):
     x[50] = np.nan
     pcsv.write_csv(pa.table({"t": t, "a_raw_x": x, "a_raw_y": x, "a_raw_z": x, "f_true_x": x}),
                    tmp_path / "nan.csv")
-    rc = main(["calibrate", str(tmp_path / "nan.csv")])
+    rc = main(["calibrate", str(tmp_path / "nan.csv"), "--axes", "x"])
     _, err = capsys.readouterr()
     assert rc == 2 and "non-finite" in err
     # missing reference column: a recording without a_enc
@@ -109,7 +114,7 @@ def test_bad_data_exit_2(files, capsys, tmp_path):
     # too few samples for the network's parameters
     pcsv.write_csv(pa.table({"t": t[:30], "a_raw_x": t[:30], "a_raw_y": t[:30], "a_raw_z": t[:30],
                              "f_true_x": t[:30]}), tmp_path / "short.csv")
-    rc = main(["calibrate", str(tmp_path / "short.csv")])
+    rc = main(["calibrate", str(tmp_path / "short.csv"), "--axes", "x"])
     _, err = capsys.readouterr()
     assert rc == 2 and "too few" in err
     rc = main(["calibrate", str(tmp_path / "missing.parquet")])
@@ -118,7 +123,7 @@ def test_bad_data_exit_2(files, capsys, tmp_path):
 
 def test_apply_bad_model_and_mismatch_exit_2(files, capsys, tmp_path):
     model = tmp_path / "m.npz"
-    assert main(["calibrate", str(files / "train.parquet"), "--save", str(model), "--epochs", "3"]) == 0
+    assert main(["calibrate", str(files / "train.parquet"), "--save", str(model), "--epochs", "3", *PAPER]) == 0
     capsys.readouterr()
     out = tmp_path / "o.parquet"
     for argv, needle in [(["--features", "full"], "feature set"), (["--axes", "xyz"], "axes")]:
@@ -142,7 +147,7 @@ def _stops(res):
 
 def test_max_fail_and_goal_change_the_stop_as_trainlm_would(files, capsys):
     base = ["calibrate", str(files / "train.parquet"), "--test", str(files / "test.parquet"), "--trainer", "lm",
-            "--epochs", "30"]
+            "--epochs", "30", *PAPER]
     rc, res, err = run_json(capsys, base)
     assert rc == 0, err
     stop, it = _stops(res)["lm"]
@@ -197,7 +202,8 @@ def test_bad_knob_or_repeat_exits_2_naming_the_flag_nothing_written(files, capsy
 
 def test_repeat_gives_mean_ci_per_seed_rows_and_win_rates(files, capsys, tmp_path):
     rc, res, err = run_json(capsys, ["calibrate", str(files / "train.parquet"), "--test", str(files / "test.parquet"),
-                                     "--trainer", "lm,linear", "--epochs", "15", "--repeat", "3", "--seed", "4"])
+                                     "--trainer", "lm,linear", "--epochs", "15", "--repeat", "3", "--seed", "4",
+                                     *PAPER])
     assert rc == 0, err
     assert [r["seed"] for r in res["repeats"]] == [4, 5, 6]
     lm = next(r for r in res["results"] if r["trainer"] == "lm")

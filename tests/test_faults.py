@@ -288,8 +288,10 @@ def test_clipped_axis_is_found_and_left_out(tmp_path, capsys):
     assert main(["calibrate", str(tmp_path / "clip.parquet"), "--trainer", "linear", "--axes", "z", "--quiet"]) == 2
     err = capsys.readouterr()[1]
     assert "rail" in err and len(err.strip().splitlines()) == 1
-    # y reaches it in the slalom's turns: those rows are left out, the rest calibrated
-    assert main(["calibrate", str(tmp_path / "clip.parquet"), "--trainer", "lm", "--axes", "y", "--json",
+    # y reaches it in the slalom's turns: those rows are left out, the rest calibrated (on y's own inputs: the
+    # plain features read z too, whose rail then leaves out every row, which the first call shows)
+    assert main(["calibrate", str(tmp_path / "clip.parquet"), "--trainer", "lm", "--axes", "y", "--features", "paper",
+                 "--json",
                  "--save", str(tmp_path / "y.npz"), "--quiet"]) == 0
     info = json.loads(capsys.readouterr()[0])["info"]
     left = sum(info["masked_rows"].values())

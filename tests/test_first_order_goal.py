@@ -38,8 +38,9 @@ def test_cli_goal_adam_alone(drive_file, capsys):
     rc = main(["calibrate", str(drive_file), "--trainer", "adam", "--goal", str(HUGE_GOAL), "--json"])
     out, err = capsys.readouterr()
     assert rc == 0, err
-    (row,) = json.loads(out)["results"]
-    assert (row["iterations"], row["stop_reason"]) == (0, "goal")
+    rows = json.loads(out)["results"]
+    assert [r["axis"] for r in rows] == ["x", "y", "z"]     # the plain command's axes
+    assert {(r["iterations"], r["stop_reason"]) for r in rows} == {(0, "goal")}
 
 
 def test_api_goal_adam_and_default_unchanged(drive_file):

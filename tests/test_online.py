@@ -96,7 +96,7 @@ def test_the_cli_reads_the_datasheet_prior_and_the_worlds_gravity(pair, tmp_path
     train, test = pair
     p_train, p_test = train.save(tmp_path / "a.parquet"), test.save(tmp_path / "b.parquet")
     rc = main(["calibrate", str(p_train), "--test", str(p_test), "--trainer", "linear", "--online", "standstill",
-               "--json", "--quiet"])
+               "--axes", "x", "--features", "paper", "--json", "--quiet"])
     res = json.loads(capsys.readouterr().out)
     assert rc == 0
     mg = train.meta["sensor"]["spec"]["bias"]["turn_on_mg"]

@@ -5,6 +5,7 @@ import math
 import sys
 from dataclasses import fields
 
+from accelcal.calib.features import PLAIN_AXES, PLAIN_FEATURES
 from accelcal.calib.lm_options import LMOptions
 from accelcal.calib.online import METHODS as ONLINE_METHODS
 from accelcal.calib.online import check_method
@@ -74,9 +75,13 @@ def add_arguments(p):
                    help="truth to train on and score against: band-limited (f_band/a_band, default) or the "
                         "instantaneous truth at the output instant (f_true/a_kin, which the output lags); "
                         "drives without band-limited columns fall back to the instantaneous truth")
-    p.add_argument("--features", default="paper",
-                   help="paper|taps|full|full+gyro or a custom 'x:0,1;y:0;z:0;temp;gyro;noise' (default: paper)")
-    p.add_argument("--axes", default="x", help="calibrated axes: x (the paper's case), xyz, ... (default: x)")
+    p.add_argument("--features", default=PLAIN_FEATURES,
+                   help="xyz|paper|taps|full|full+gyro or a custom 'x:0,1;y:0;z:0;temp;gyro;noise' (default: "
+                        f"{PLAIN_FEATURES}: the three raw axes' current samples, the linear calibration's inputs; "
+                        "paper: the paper's n(k), a_o(k), a_o(k-1) of each calibrated axis)")
+    p.add_argument("--axes", default=None,
+                   help=f"calibrated axes: xyz, x (the paper's case), ... (default: {PLAIN_AXES}; x with "
+                        "--reference encoder, which gives x alone)")
     p.add_argument("--test", nargs="+", metavar="DRIVE", default=None, help="separate test drives")
     p.add_argument("--save", metavar="MODEL", default=None,
                    help="save the model of the first trainer listed (.npz, no pickle)")
@@ -261,6 +266,8 @@ def run(args):
     from accelcal.core.outputs import Output, check_outputs
     from accelcal.evaluate.seeds import seeds_for
 
+    if args.axes is None:   # the encoder's reference is longitudinal: x is all it can calibrate
+        args.axes = "x" if args.reference == "encoder" else PLAIN_AXES
     hidden = parse_hidden(args.hidden)
     seeds = seeds_for(args.repeat, args.seeds, args.seed)
     options = knob_options(args, TRAINERS.values())

@@ -19,7 +19,7 @@ from accelcal.calib import drive_offsets as _offsets
 from accelcal.calib import levelling as _levelling
 from accelcal.calib import online as _online
 from accelcal.calib.features import FeatureSpec, MinMax, resolve
-from accelcal.calib.fir import fir_params
+from accelcal.calib.linear_part import fir_params
 from accelcal.calib.lsq import Problem
 from accelcal.calib.network import MLP, init_output_lsq, init_weights
 from accelcal.calib.protocol import (DEFAULT_FRACTIONS, FRACTIONS_WITH_TEST, Columns, Part, check_columns, concat,
@@ -214,7 +214,7 @@ def _context(net: MLP, blocks: Blocks, train, spec: FeatureSpec, opts: Calibrate
 def _extension_slope(net: MLP, spec: FeatureSpec, train_problem: Problem, lab=None) -> np.ndarray:
     """L (n_out, n_in, normalized units) of a plain network's continuation beyond the envelope: the
     least-squares affine fit of the training targets on the current raw samples a_o(k) alone
-    (:func:`accelcal.calib.fir.fir_params` on those columns; 0 for delayed taps and n(k)),
+    (:func:`accelcal.calib.linear_part.fir_params` on those columns; 0 for delayed taps and n(k)),
     i.e. the static gain (:mod:`accelcal.calib.envelope` says why not the taps' weights)."""
     cols = np.array([c.startswith("a_raw_") and c.endswith("(k)") for c in spec.columns])
     L = np.zeros((net.n_out, net.n_in))

@@ -41,9 +41,23 @@ def score(name: str, model: CalibrationModel, pred: np.ndarray, std: np.ndarray 
              "out_of_envelope_inputs": None if env is None else env["inputs"],
              "sigma_mean": None if std is None else finite(std[:, k].mean()),
              "coverage_2sigma": None if cover is None else finite(cover[k])} for k, a in enumerate(axes)]
-    for r in rows:
+    split = envelope_split(te["E"], pred, None if env is None else env["rows"])
+    for k, r in enumerate(rows):
         r["online"] = method_for(model, prep)
+        r["rmse_in_envelope"], r["rmse_out_of_envelope"] = split[0][k], split[1][k]
     return rows
+
+
+def envelope_split(E: np.ndarray, pred: np.ndarray, outside: np.ndarray | None) -> tuple[list, list]:
+    """Per axis the RMSE on the test rows inside the training envelope and on those outside it (None where
+    a side has no row, or the model has no envelope): what leaving the envelope did to the error."""
+    n_out = pred.shape[1]
+    if outside is None:
+        return [None] * n_out, [None] * n_out
+    sides = []
+    for m in (~outside, outside):
+        sides.append([float(v) for v in metrics.rmse(E[m], pred[m])] if m.any() else [None] * n_out)
+    return sides[0], sides[1]
 
 
 def finish(rows: list[dict], prep: Prepared) -> dict | None:
