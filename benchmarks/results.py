@@ -9,8 +9,9 @@ what this script measures by running the commands a user runs (``accelcal demo``
 values are stored in ``benchmarks/results.json`` beside the document, so that:
 
 * ``--write`` measures, stores the values and writes RESULTS.md (about 10 minutes on 2 cores);
-* ``--check`` measures and compares every figure as printed with the committed document: the JSON
-  lists each figure that no longer holds (``stale``) and ``pass`` is false when any does;
+* ``--check`` measures and compares every figure as printed with the stored values, and the committed
+  document with their rendering: the JSON lists each figure that no longer holds (``stale``) and each
+  line of RESULTS.md edited by hand (``hand_edited``); ``pass`` is false when either has one;
 * ``--render`` (no measuring) rebuilds RESULTS.md from the stored values: ``tests/test_results_doc.py``
   checks that the committed document is exactly that, so no figure is edited by hand.
 
@@ -73,6 +74,15 @@ def placeholders(template: str) -> list[tuple[str, str | None]]:
 def render(template: str, values: dict) -> str:
     """The document: every placeholder replaced by its stored value, formatted."""
     return HEADER + PLACEHOLDER.sub(lambda m: fmt(values[m.group(1).strip()], m.group(2)), template)
+
+
+def hand_edits(doc: str, template: str, values: dict) -> list[str]:
+    """The lines of ``doc`` that are not the rendering of ``template`` with ``values`` (what a hand edit
+    leaves), each as ``line N: 'found' != 'rendered'``, and a line count that differs; [] when none."""
+    want = render(template, values).splitlines()
+    got = doc.splitlines()
+    bad = [f"line {i + 1}: {g!r} != {w!r}" for i, (g, w) in enumerate(zip(got, want)) if g != w]
+    return bad + ([f"{len(got)} lines, the rendering has {len(want)}"] if len(got) != len(want) else [])
 
 
 # -- measuring ------------------------------------------------------------------------------------
@@ -237,7 +247,11 @@ def main(argv=None) -> int:
             stored = json.loads(VALUES.read_text())
             stale = [{"figure": k, "documented": fmt(stored.get(k), f), "measured": fmt(values[k], f)}
                      for k, f in keys if fmt(stored.get(k), f) != fmt(values[k], f)]
-            out = {"mode": "check", "figures": len(keys), "stale": stale, "pass": not stale}
+            # the committed document itself, not only the stored values: a figure edited by hand in
+            # RESULTS.md is not what the stored values render to
+            edited = hand_edits(DOC.read_text(), template, stored)
+            out = {"mode": "check", "figures": len(keys), "stale": stale, "hand_edited": edited,
+                   "pass": not stale and not edited}
         out["wall_s"] = time.perf_counter() - t0
         out["timings_s"] = {k: v.get("_wall_s") for k, v in src.items() if isinstance(v, dict) and "_wall_s" in v}
     print(json.dumps(out, indent=None if args.json else 1))

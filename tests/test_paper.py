@@ -146,6 +146,20 @@ def test_plot_one_colour_per_method_in_every_panel(monkeypatch, tmp_path):
     assert sum(len(p.get_offsets()) for p in pts) >= 2 * len(paper.METHODS)
 
 
+def _ci95(vals):
+    """Half-width of the 95 % CI of the mean, Student's t with n - 1 degrees of freedom (written here
+    apart from accelcal.evaluate.stats.summarize, which the table uses)."""
+    from scipy.stats import t as student_t
+    return float(student_t.ppf(0.975, len(vals) - 1) * np.std(vals, ddof=1) / np.sqrt(len(vals)))
+
+
+def _same_spread(summary, vals, what):
+    assert summary["n"] == len(vals) == 10, (what, summary)
+    assert summary["mean"] == pytest.approx(np.mean(vals), rel=1e-12), (what, summary)
+    assert summary["std"] == pytest.approx(np.std(vals, ddof=1), rel=1e-9), (what, summary)
+    assert summary["ci95"] == pytest.approx(_ci95(vals), rel=1e-9), (what, summary)
+
+
 @pytest.mark.slow
 def test_paper_ten_seed_table(capsys):
     """The real table: 10 seeds, full 180 s drives (measured: ~1-2 min on 2 shared cores). Each figure of
@@ -162,6 +176,16 @@ def test_paper_ten_seed_table(capsys):
         assert row["rmse_per_seed"] == per_seed and all(np.isfinite(per_seed)), m
         assert row["rmse_mean"] == pytest.approx(np.mean(per_seed), rel=1e-12), m
         assert row["rmse_std"] == pytest.approx(np.std(per_seed, ddof=1), rel=1e-9), m
+        # the figures the printed table shows (row["rmse"]: mean +/- ci95, the online column, the iteration,
+        # trial-pass and reduction means), each recomputed from the ten seeds (issue 35: a wrong CI passed)
+        _same_spread(row["rmse"], per_seed, f"{m} rmse")
+        assert row["rmse_ci95"] == pytest.approx(_ci95(per_seed), rel=1e-9), m
+        _same_spread(res["online"]["rmse"][m], [s["online"][m]["rmse"] for s in res["per_seed"]], f"{m} online")
+        for k in ("iterations", "trial_passes", "reduction_pct"):
+            vals = [s["methods"][m][k] for s in res["per_seed"]]
+            assert row[f"{k}_per_seed"] == vals, (m, k)
+            want = None if all(v is None for v in vals) else pytest.approx(np.mean(vals), rel=1e-12)
+            assert row[f"{k}_mean"] == want, (m, k)
     # LM's win rates are the fraction of the ten seeds on which its test RMSE is the lower (a tie half)
     for other in ("gn", "fir"):
         lm, ot = rows["lm"]["rmse_per_seed"], rows[other]["rmse_per_seed"]

@@ -21,13 +21,22 @@ def _stored():
 
 
 def _hand_edited(doc: str, results) -> list[str]:
-    """The lines of ``doc`` that are not the rendering of the template with the stored values (what a
-    hand edit leaves), each as ``line N: 'found' != 'rendered'``; the document's one check."""
+    """The lines of ``doc`` that are not the rendering of the template with the stored values:
+    ``results.py``'s own check (``hand_edits``, which ``--check`` runs on RESULTS.md)."""
     template, values = _stored()
-    want = results["render"](template, values).splitlines()
-    got = doc.splitlines()
-    bad = [f"line {i + 1}: {g!r} != {w!r}" for i, (g, w) in enumerate(zip(got, want)) if g != w]
-    return bad + ([f"{len(got)} lines, the rendering has {len(want)}"] if len(got) != len(want) else [])
+    return results["hand_edits"](doc, template, values)
+
+
+def _edit_first_figure(doc: str, results) -> tuple[str, int]:
+    """``doc`` with one digit of its first figure that ends in a digit changed, and that figure's line."""
+    template, values = _stored()
+    for m in results["PLACEHOLDER"].finditer(template):
+        prefix = results["render"](template[:m.end()], values)    # the document up to that figure's end
+        if prefix[-1].isdigit():
+            break
+    assert doc.startswith(prefix)
+    at = len(prefix) - 1
+    return doc[:at] + str((int(doc[at]) + 1) % 10) + doc[at + 1:], prefix.count("\n") + 1
 
 
 def test_the_document_is_its_template_filled_with_the_measured_values(results):
@@ -41,19 +50,33 @@ def test_the_document_is_its_template_filled_with_the_measured_values(results):
 def test_a_hand_edited_figure_is_caught(results):
     """One digit of one figure of the committed RESULTS.md changed by hand: the document's check names
     that line, and only it."""
-    template, values = _stored()
     doc = (ROOT / "RESULTS.md").read_text()
-    for m in results["PLACEHOLDER"].finditer(template):       # the first figure that ends in a digit
-        prefix = results["render"](template[:m.end()], values)    # the document up to that figure's end
-        if prefix[-1].isdigit():
-            break
-    assert doc.startswith(prefix)
-    at = len(prefix) - 1
-    edited = doc[:at] + str((int(doc[at]) + 1) % 10) + doc[at + 1:]
-    line = prefix.count("\n") + 1
+    edited, line = _edit_first_figure(doc, results)
     got = _hand_edited(edited, results)
     assert len(got) == 1 and got[0].startswith(f"line {line}: "), got
     assert _hand_edited(doc, results) == []
+
+
+def test_check_fails_on_a_hand_edited_document(results, tmp_path, monkeypatch, capsys):
+    """``results.py --check`` itself (its measuring replaced by the stored values, so no figure is
+    stale): the committed document passes; the same document with one digit edited fails and names
+    that line (issue 35: --check compared the measured values with results.json alone)."""
+    template, values = _stored()
+    g = results["main"].__globals__                      # the script's own namespace, which main() reads
+    monkeypatch.setitem(g, "measure", lambda log=print: {})
+    monkeypatch.setitem(g, "resolve", lambda src, key: values[key])
+    doc = (ROOT / "RESULTS.md").read_text()
+    edited, line = _edit_first_figure(doc, results)
+    out = {}
+    for name, text in (("committed", doc), ("edited", edited)):
+        (tmp_path / f"{name}.md").write_text(text)
+        monkeypatch.setitem(g, "DOC", tmp_path / f"{name}.md")
+        rc = results["main"](["--check", "--json"])
+        out[name] = (rc, json.loads(capsys.readouterr().out))
+    assert out["committed"][0] == 0 and out["committed"][1]["pass"] and out["committed"][1]["hand_edited"] == []
+    rc, res = out["edited"]
+    assert rc == 1 and not res["pass"] and res["stale"] == [], res
+    assert len(res["hand_edited"]) == 1 and res["hand_edited"][0].startswith(f"line {line}: "), res
 
 
 def test_paths_pick_list_elements_by_their_keys(results):
