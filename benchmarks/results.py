@@ -3,12 +3,13 @@
 Every figure in RESULTS.md is a ``{{source/path|format}}`` placeholder of the template, filled from
 what this script measures by running the commands a user runs (``accelcal demo``, ``accelcal paper``,
 ``benchmarks/generalize.py``, ``benchmarks/online.py``, ``benchmarks/drive_offsets.py`` (twice),
-``accelcal stress roads-drivers``, ``accelcal ladder`` (both shipped ladders),
+``accelcal stress roads-drivers``, ``accelcal ladder`` (both shipped ladders; the nonlinearity ladder on
+every shipped preset with a nonlinear term, ``--presets all``),
 ``benchmarks/cold_start.py``), each with
 ``--json``. The filled-in
 values are stored in ``benchmarks/results.json`` beside the document, so that:
 
-* ``--write`` measures, stores the values and writes RESULTS.md (about 10 minutes on 2 cores);
+* ``--write`` measures, stores the values and writes RESULTS.md (about 16 minutes on 2 cores);
 * ``--check`` measures and compares every figure as printed with the committed document: the JSON
   lists each figure that no longer holds (``stale``) and ``pass`` is false when any does;
 * ``--render`` (no measuring) rebuilds RESULTS.md from the stored values: ``tests/test_results_doc.py``
@@ -138,22 +139,56 @@ def _demo_online(demo: dict) -> str:
             f"table is {moved:.4f} m/s^2.")
 
 
-def _ladder_table(result: dict) -> str:
-    """The rung table of ``accelcal ladder --json`` (room, LM/fir with its CI, wins)."""
-    lines = [f"| `{result['spec']['vary']}` | room on {result['spec']['ratio_axis']} | LM / `fir` (95 % CI) | LM wins |",
-             "|---|---|---|---|"]
-    for r in result["rungs"]:
+def _p(p) -> str:
+    return "n/a" if p is None else (f"{p:.2g}" if p >= 1e-3 else f"{p:.0e}")
+
+
+def _ladder_table(result: dict, preset: str | None = None) -> str:
+    """One preset's rung table of ``accelcal ladder --json`` (room, LM/fir with its CI, the one-sided
+    p and its Holm adjustment, wins; a dagger on a rung outside the preset's datasheet)."""
+    res = result["by_preset"][preset or result["presets"][0]]
+    lines = [f"| `{result['spec']['vary']}` | room on {result['spec']['ratio_axis']} | LM / `fir` (95 % CI) | "
+             "p (one-sided) | Holm-adjusted p | LM wins |", "|---|---|---|---|---|---|"]
+    for r in res["rungs"]:
         ci = "" if r["ci95"] is None else f" ({r['ci95'][0]:.2f}-{r['ci95'][1]:.2f})"
-        lines.append(f"| {r['rung']:g} | {r['room']:.3g} | {r['lm_over_fir']:.3f}{ci} | {r['wins']} of {r['rows']} |")
+        mark = " †" if r["outside_datasheet"] else ""
+        lines.append(f"| {r['rung']:g}{mark} | {r['room']:.3g} | {r['lm_over_fir']:.3f}{ci} | {_p(r['p'])} | "
+                     f"{_p(r['p_holm'])}{' (rejected)' if r['holm_reject'] else ''} | {r['wins']} of {r['rows']} |")
     return "\n".join(lines)
 
 
-def _crossover(result: dict) -> str:
-    c = result["crossover"]
+def _crossover(result: dict, preset: str | None = None) -> str:
+    """One preset's corrected crossover (Holm over its rungs, holding to the top rung), in words."""
+    res = result["by_preset"][preset or result["presets"][0]]
+    c = res["crossover"]
     if c is None:
-        return "none: no rung has a CI of LM / `fir` wholly below 1"
-    return (f"a room of {c['room']:.2f} (`{result['spec']['vary']}` = {c['rung']:g}: LM / `fir` {c['lm_over_fir']:.3f}, "
-            f"CI {c['ci95'][0]:.2f}-{c['ci95'][1]:.2f})")
+        return (f"none: Holm over {res['holm']['m']} rungs does not reject the top rung, so no rung starts an "
+                "advantage that holds up the ladder")
+    out = " (outside the datasheet)" if c["outside_datasheet"] else ""
+    return (f"a room of {c['room']:.2f} (`{result['spec']['vary']}` = {c['rung']:g}{out}: LM / `fir` "
+            f"{c['lm_over_fir']:.3f}, one-sided p {_p(c['p'])}, Holm-adjusted {_p(c['p_holm'])})")
+
+
+def _trend(res: dict) -> str:
+    t = res["trend"]
+    return t["verdict"] + ("" if t["p"] is None else f" (Kendall tau {t['kendall_tau']:.2f}, p {_p(t['p'])})")
+
+
+def _ladder_presets(result: dict) -> str:
+    """One row per preset the ladder ran: the datasheet's figure, the corrected and the uncorrected
+    crossover, the first rung outside the datasheet, the trend."""
+    lines = ["| preset | datasheet nonlinearity | crossover (Holm) | room there | LM / `fir` there | "
+             "first CI below 1 (uncorrected) | first rung outside the datasheet | trend |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name in result["presets"]:
+        res = result["by_preset"][name]
+        ds, c, first = res["datasheet"], res["crossover"], res["first_ci_below_1"]
+        fig = "none on record" if ds["nonlinearity_pct_fs"] is None else f"{ds['nonlinearity_pct_fs']:g} % FS ({ds['basis']})"
+        outside = [r["rung"] for r in res["rungs"] if r["outside_datasheet"]]
+        cross = ("none", "", "") if c is None else (f"{c['rung']:g}", f"{c['room']:.2f}", f"{c['lm_over_fir']:.3f}")
+        lines.append(f"| `{name}` | {fig} | {' | '.join(cross)} | {'none' if first is None else format(first['rung'], 'g')} | "
+                     f"{format(min(outside), 'g') if outside else 'none'} | {_trend(res)} |")
+    return "\n".join(lines)
 
 
 def _derived(src: dict) -> dict:
@@ -171,9 +206,13 @@ def _derived(src: dict) -> dict:
             "demo_online_sentence": _demo_online(src["demo"]),
             "generalize_raw_beats_blind": "; ".join(src["generalize"]["raw_beats_blind_floor"]) or "none",
             "roads": src["roads"],
-            "ladder_nl_table": _ladder_table(src["ladder_nl"]), "ladder_nl_crossover": _crossover(src["ladder_nl"]),
+            "ladder_nl_table": _ladder_table(src["ladder_nl"], "adxl355"),
+            "ladder_nl_crossover": _crossover(src["ladder_nl"], "adxl355"),
+            "ladder_nl_trend": _trend(src["ladder_nl"]["by_preset"]["adxl355"]),
+            "ladder_nl_presets": _ladder_presets(src["ladder_nl"]),
             "ladder_temp_table": _ladder_table(src["ladder_temp"]),
-            "ladder_temp_crossover": _crossover(src["ladder_temp"])}
+            "ladder_temp_crossover": _crossover(src["ladder_temp"]),
+            "ladder_temp_trend": _trend(src["ladder_temp"]["by_preset"][src["ladder_temp"]["presets"][0]])}
 
 
 def measure(log=print) -> dict:
@@ -192,7 +231,7 @@ def measure(log=print) -> dict:
                  ("roads_sweep", cli + ["stress", str(ROOT / "sweeps" / "roads-drivers.toml"), "--out",
                                         str(Path(tmp) / "roads"), "--workers", "2", "--json", "--quiet"]),
                  ("ladder_nl", cli + ["ladder", "nonlinearity-ladder", "--out", str(Path(tmp) / "ladder-nl"),
-                                      "--json", "--quiet"]),
+                                      "--presets", "all", "--json", "--quiet"]),
                  ("ladder_temp", cli + ["ladder", "temperature-ladder", "--out", str(Path(tmp) / "ladder-temp"),
                                         "--json", "--quiet"]),
                  ("cold_start", [py, str(ROOT / "benchmarks" / "cold_start.py"), "--json"])]

@@ -151,8 +151,11 @@ def _ladder_result():
                                             (1.0, 7.4, 0.139, -0.084, 0.362, [0.12, 0.16]),
                                             (1.1, 7.6, 0.135, 0.05, 0.2, [0.13, 0.14]),   # on rung 1
                                             (2.0, 14.8, 0.071, -0.025, 0.167, [0.06, 0.08])):
-        rungs.append({"rung": rung, "room": room, "lm_over_fir": mean, "ci95": [lo, hi], "per_seed": seeds})
-    return {"ladder": "tiny", "rungs": rungs, "crossover": {"room": 7.4, "rung": 1.0, "lm_over_fir": 0.139},
+        rungs.append({"rung": rung, "room": room, "lm_over_fir": mean, "ci95": [lo, hi], "per_seed": seeds,
+                      "outside_datasheet": rung > 0.5})
+    one = {"rungs": rungs, "crossover": {"room": 7.4, "rung": 1.0, "lm_over_fir": 0.139},
+           "trend": {"verdict": "decreasing"}}
+    return {"ladder": "tiny", "presets": ["tiny"], "by_preset": {"tiny": one},
             "spec": {"vary": "scale.quadratic_pct_fs", "ratio_axis": "y"}}
 
 
@@ -173,7 +176,22 @@ def test_ladder_png_axes_start_where_the_quantities_do_and_labels_do_not_collide
         for i, a in enumerate(boxes):
             assert not any(a.overlaps(b) for b in boxes[i + 1:]), "two rung labels overlap"
         # the marker of a CI cut at the axis' edge is explained
-        assert any("0 or below" in t.get_text() for t in ax.get_legend().get_texts())
+        legend = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert any("0 or below" in t for t in legend)
+        # rungs outside the datasheet: hollow markers on those three, a shaded band, both in the legend
+        hollow = [ln for ln in ax.lines if ln.get_label().startswith("LM / fir, rung outside")]
+        assert len(hollow) == 1 and len(hollow[0].get_xdata()) == 3 and hollow[0].get_markerfacecolor() in ("white", "w")
+        assert any("outside the datasheet" in t for t in legend) and ax.patches
+        assert "trend: decreasing" in ax.get_title()
+        assert_legends_off_the_data(fig)
+    finally:
+        plt.close(fig)
+    two = _ladder_result()
+    two["presets"] = ["tiny", "tiny2"]
+    two["by_preset"]["tiny2"] = two["by_preset"]["tiny"]
+    fig = ladder_figure(two)
+    try:
+        assert len(fig.axes) == 2 and "tiny2" in fig.axes[1].get_title()      # one panel per preset
         assert_legends_off_the_data(fig)
     finally:
         plt.close(fig)

@@ -1,15 +1,18 @@
 """`accelcal ladder`: climb one sensor term, LM against fir rung by rung, and name the crossover."""
 from __future__ import annotations
 
-HELP = "where a network is worth it: LM against fir up a ladder of one sensor term, with the crossover"
+HELP = "where a network is worth it: LM against fir up a ladder of one sensor term, with the corrected crossover"
 DESCRIPTION = (
     "Run a ladder spec (sweeps/NAME.toml with kind = \"ladder\": `accelcal sweeps` lists the shipped ones, "
     "nonlinearity-ladder and temperature-ladder). Per rung and seed: one unit, three training drives (one "
     "power-up each, per-drive offsets) and an independent test drive; LM and the closed-form fir from the "
     "same start, scored against the band-limited truth. Writes OUT/ladder.md (the table), OUT/ladder.json "
     "(every cell) and OUT/ladder.png (LM/fir with its 95 % CI against the nonlinear room, the ratio of the "
-    "error no affine calibration can absorb to the white noise), and prints the crossover: the smallest rung "
-    "whose CI of LM/fir lies below 1 (accelcal/evaluate/ladder.py)."
+    "error no affine calibration can absorb to the white noise), one table and panel per preset (--presets), and "
+    "prints per preset the crossover, corrected for testing every rung (one-sided paired t on log LM/fir per "
+    "rung, Holm over the rungs: the lowest rung from which every rung to the top is rejected), the trend "
+    "verdict (decreasing / increasing / no trend / non-monotone) and marks the rungs outside the preset's "
+    "datasheet (accelcal/evaluate/ladder.py, ladder_stats.py)."
 )
 
 
@@ -17,6 +20,9 @@ def add_arguments(p):
     p.add_argument("spec", metavar="SPEC", help="a shipped ladder name (nonlinearity-ladder, temperature-ladder) "
                                                 "or a path to a ladder .toml")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for ladder.md, ladder.json, ladder.png")
+    p.add_argument("--presets", default=None, metavar="LIST",
+                   help="sensor presets to run the ladder on, comma-separated, or 'all' (every shipped preset with "
+                        "a nonlinear term); default: the spec's sensor")
     p.add_argument("--seeds", type=int, default=None, metavar="N", help="seeds (units) per rung (default: the spec's)")
     p.add_argument("--workers", type=int, default=2, metavar="K",
                    help="worker processes (default 2; the numbers do not depend on it)")
@@ -34,6 +40,7 @@ def run(args):
     if args.workers < 1:
         raise BadInput(f"must be >= 1, got {args.workers}", field="--workers")
     spec = ladder.load_ladder(args.spec, seeds=args.seeds)
+    presets = ladder.resolve_presets(spec, args.presets)
     out = Path(args.out)
     # OUT itself may be new (made inside a folder that exists); in an existing OUT an earlier run's
     # files are replaced only with --force
@@ -41,7 +48,7 @@ def run(args):
     if out.is_dir():
         check_outputs([Output("--out", str(out / name), (ext,), default=True) for name, ext in
                        (("ladder.json", ".json"), ("ladder.md", ".md"), ("ladder.png", ".png"))], force=args.force)
-    result = ladder.run_ladder(spec, workers=args.workers, cache_dir=str(Cache().root))
+    result = ladder.run_ladder(spec, presets=presets, workers=args.workers, cache_dir=str(Cache().root))
     paths = ladder.write_outputs(result, out)
     return {k: v for k, v in result.items() if k != "cells"} | {"outputs": paths,
                                                                "crossover_line": ladder.crossover_line(result)}

@@ -16,8 +16,13 @@ with its 95 % CI over the seeds (Student t, :func:`accelcal.evaluate.stats.summa
 and the **nonlinear room** of the test drive (:func:`nonlinear_room`): the RMS of the part of the
 unit's deterministic error that no affine calibration in the three raw axes (and the temperature,
 when the features read it) can absorb, over the RMS of the white noise at the output, on
-``ratio_axis`` (x by default). The **crossover** is the smallest rung's room where the CI of LM/fir
-lies wholly below 1 (None when no rung gets there).
+``ratio_axis`` (x by default). A ladder runs on one preset (the spec's ``sensor``) or several
+(``presets``: :func:`resolve_presets`, ``all`` = :func:`nonlinear_presets`), each summarized on its
+own (``by_preset``, :func:`summarize_preset`). The **crossover** of a preset is corrected for
+testing every rung (:mod:`accelcal.evaluate.ladder_stats`): per rung a one-sided paired p for
+LM/fir < 1, Holm's step-down over the rungs, and the crossover is the lowest rung from which every
+rung up to the top is rejected (None when the top rung is not); beside it the **trend** verdict, and
+per rung whether it lies outside the preset's datasheet (:func:`accelcal.evaluate.datasheet.rung_outside`).
 """
 from __future__ import annotations
 
@@ -25,7 +30,7 @@ import json
 import math
 import tomllib
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +46,10 @@ from accelcal.core.cache import Cache
 from accelcal.core.errors import BadInput, did_you_mean
 from accelcal.core.progress import progress
 from accelcal.core.vocab import TRUTH_MODES
+from accelcal.evaluate.datasheet import datasheet_range, rung_outside
 from accelcal.evaluate.ladder_plot import ladder_figure
+from accelcal.evaluate.ladder_report import crossover_line, report_markdown  # noqa: F401 (the report, re-exported)
+from accelcal.evaluate.ladder_stats import corrected_crossover, holm, paired_p_less, trend
 from accelcal.evaluate.pool import WorkerPool
 from accelcal.evaluate.stats import summarize as stat
 from accelcal.sim.pipeline import DEFAULT_TEMPERATURE, TemperatureProfile, generate_drive
@@ -267,11 +275,43 @@ def nonlinear_room(drive, temperature_input: bool = False) -> dict:
             "ratio": [float(r / w) if w > 0 else None for r, w in zip(rms, white)]}
 
 
+# -- the presets a ladder runs on -------------------------------------------------------------
+def nonlinear_presets() -> tuple[str, ...]:
+    """The shipped sensor presets with a nonlinear term: the scale section on and a quadratic or
+    cubic term (mean or unit spread), a g^2 cross-coupling or a micro-nonlinearity not zero."""
+    keys = ("quadratic_pct_fs", "quadratic_3sigma_pct_fs", "cubic_pct_fs", "cubic_3sigma_pct_fs",
+            "cross_ip_ug_per_g2", "cross_ip_3sigma_ug_per_g2", "cross_io_ug_per_g2", "cross_io_3sigma_ug_per_g2",
+            "micro_rms_ug")
+    out = []
+    for name in resources.presets("sensor"):
+        sc = spec_file.load_spec(name).scale
+        if sc.enabled and any(np.any(np.asarray(getattr(sc, k)) != 0) for k in keys):
+            out.append(name)
+    return tuple(out)
+
+
+def resolve_presets(spec: LadderSpec, presets: str | None) -> tuple[str, ...]:
+    """``--presets``: None, the spec's ``sensor``; ``all``, :func:`nonlinear_presets`; else a comma-
+    separated list of presets (or sensor TOML paths), each checked on every rung before anything runs."""
+    if presets is None:
+        return (spec.sensor,)
+    names = nonlinear_presets() if presets.strip() == "all" else tuple(n.strip() for n in presets.split(","))
+    if not names or any(not n for n in names) or len(set(names)) != len(names):
+        raise BadInput(f"must be 'all' or a comma-separated list of distinct presets, got {presets!r}",
+                       field="--presets")
+    for n in names:
+        for v in spec.rungs:
+            try:
+                spec_file.load_spec(n, rung_inputs(spec, v)[0])
+            except BadInput as exc:
+                raise BadInput(f"preset {n!r}, rung {v:g}: {exc}", field="--presets") from None
+    return names
+
+
 # -- running ------------------------------------------------------------------------------------
 def cell(spec: LadderSpec, value: float, s: int, cache=None) -> dict:
-    """One rung and seed: LM and fir RMSE per axis on the test drive and its nonlinear room."""
-
-
+    """One rung and seed on ``spec.sensor``: LM and fir RMSE per axis on the test drive and its
+    nonlinear room."""
     over, prof = rung_inputs(spec, value)
     kw = dict(sensor=spec.sensor, sensor_overrides=over, truth=spec.truth, unit_seed=s, duration=spec.duration,
               temperature=prof, cache=cache)
@@ -286,10 +326,12 @@ def cell(spec: LadderSpec, value: float, s: int, cache=None) -> dict:
         torch.set_num_threads(before)
     rows = {(r["trainer"], r["axis"]): r for r in rep.rows}
     room = nonlinear_room(test[0], spec.temperature_input)
-    return {"rung": value, "seed": s, "room": room,
+    temps = np.concatenate([np.asarray(d["temp_true"], dtype=float) for d in train + test])
+    return {"sensor": spec.sensor, "rung": value, "seed": s, "room": room,
             "axes": [{"axis": a, "lm": rows["lm", a]["rmse"], "fir": rows["fir", a]["rmse"],
                       "unexcited": bool(rows["lm", a].get("unexcited"))} for a in spec.axes],
-            "temp_span_c": float(np.ptp(np.asarray(test[0]["temp_true"])))}
+            "temp_span_c": float(np.ptp(np.asarray(test[0]["temp_true"]))),
+            "temp_range_c": [float(temps.min()), float(temps.max())]}
 
 
 def _cell_task(args):
@@ -297,11 +339,15 @@ def _cell_task(args):
     return cell(spec, value, s, Cache(cache_dir) if cache_dir else None)
 
 
-def run_ladder(spec: LadderSpec, *, workers: int = 1, cache_dir: str | None = None) -> dict:
-    """Every rung x seed (:func:`cell`), summarized (:func:`summarize`); the same numbers for any
-    ``workers`` (each cell is seeded and runs torch on one thread): ``workers`` > 1 runs the cells on
-    the campaigns' pool (:class:`accelcal.evaluate.pool.WorkerPool`, forked from its warm fork server)."""
-    tasks = [(spec, v, s, cache_dir) for v in spec.rungs for s in range(spec.first_seed, spec.first_seed + spec.seeds)]
+def run_ladder(spec: LadderSpec, *, presets: tuple[str, ...] | None = None, workers: int = 1,
+               cache_dir: str | None = None) -> dict:
+    """Every preset x rung x seed (:func:`cell`; ``presets`` default the spec's ``sensor``),
+    summarized (:func:`summarize`); the same numbers for any ``workers`` (each cell is seeded and runs
+    torch on one thread): ``workers`` > 1 runs the cells on the campaigns' pool
+    (:class:`accelcal.evaluate.pool.WorkerPool`, forked from its warm fork server)."""
+    presets = tuple(presets or (spec.sensor,))
+    tasks = [(replace(spec, sensor=p), v, s, cache_dir) for p in presets for v in spec.rungs
+             for s in range(spec.first_seed, spec.first_seed + spec.seeds)]
     if workers <= 1:
         cells = [_cell_task(t) for t in progress(tasks, total=len(tasks), desc=f"ladder {spec.name}", unit="cell")]
     else:
@@ -312,79 +358,66 @@ def run_ladder(spec: LadderSpec, *, workers: int = 1, cache_dir: str | None = No
         except BrokenProcessPool:
             raise RuntimeError("a ladder worker process died (out of memory? a crash in native code?); rerun "
                                "with --workers 1") from None
-    return summarize(spec, cells)
+    return summarize(spec, cells, presets)
 
 
-def summarize(spec: LadderSpec, cells: list[dict]) -> dict:
-    """Per rung: LM/fir (per seed the mean over the excited axes) with its 95 % CI, wins, the
-    nonlinear room on ``ratio_axis``; the crossover (module docstring)."""
+def _rung_row(spec: LadderSpec, sensor: str, v: float, mine: list[dict], j: int) -> dict:
+    per_seed, wins, rows = [], 0, 0
+    for c in mine:
+        keep = [a for a in c["axes"] if not a["unexcited"] and a["fir"]]
+        if keep:
+            per_seed.append(float(np.mean([a["lm"] / a["fir"] for a in keep])))
+        wins += sum(a["lm"] < a["fir"] for a in keep)
+        rows += len(keep)
+    st = stat(per_seed)
+    half = st["ci95"]
+    ratio = [c["room"]["ratio"][j] for c in mine if c["room"]["ratio"][j] is not None]
+    temps = [c["temp_range_c"] for c in mine if c.get("temp_range_c")]
+    ds = rung_outside(sensor, rung_inputs(spec, v)[0], spec.vary,
+                      (min(t[0] for t in temps), max(t[1] for t in temps)) if temps else None)
+    test = paired_p_less(per_seed)
+    return {"rung": v, "room": float(np.mean(ratio)) if ratio else None,
+            "room_range": [float(min(ratio)), float(max(ratio))] if ratio else None,
+            "lm_over_fir": st["mean"], "ci95": None if half is None else [st["mean"] - half, st["mean"] + half],
+            "per_seed": per_seed, "wins": int(wins), "rows": int(rows),
+            "lm_rmse": float(np.mean([a["lm"] for c in mine for a in c["axes"]])),
+            "fir_rmse": float(np.mean([a["fir"] for c in mine for a in c["axes"]])),
+            "temp_span_c": float(np.mean([c["temp_span_c"] for c in mine])),
+            "log_mean": test["log_mean"], "log_ci95": test["log_ci95"], "p": test["p"],
+            "p_wilcoxon": test["p_wilcoxon"], "outside_datasheet": ds["outside"], "datasheet": ds}
 
+
+def summarize_preset(spec: LadderSpec, sensor: str, cells: list[dict]) -> dict:
+    """One preset's rungs (:func:`_rung_row`: LM/fir per seed as the mean over the excited axes, its 95 %
+    CI, wins, the room on ``ratio_axis``, the one-sided p and the datasheet flag), Holm over them, the
+    corrected crossover and the trend (:mod:`accelcal.evaluate.ladder_stats`), and the uncorrected
+    first rung whose CI lies below 1 (``first_ci_below_1``, the crossover before issue 37)."""
     j = "xyz".index(spec.ratio_axis)
-    rungs = []
-    for v in spec.rungs:
-        mine = [c for c in cells if c["rung"] == v]
-        per_seed, wins, rows = [], 0, 0
-        for c in mine:
-            keep = [a for a in c["axes"] if not a["unexcited"] and a["fir"]]
-            if keep:
-                per_seed.append(float(np.mean([a["lm"] / a["fir"] for a in keep])))
-            wins += sum(a["lm"] < a["fir"] for a in keep)
-            rows += len(keep)
-        st = stat(per_seed)
-        half = st["ci95"]
-        ratio = [c["room"]["ratio"][j] for c in mine if c["room"]["ratio"][j] is not None]
-        rungs.append({"rung": v, "room": float(np.mean(ratio)) if ratio else None,
-                      "room_range": [float(min(ratio)), float(max(ratio))] if ratio else None,
-                      "lm_over_fir": st["mean"],
-                      "ci95": None if half is None else [st["mean"] - half, st["mean"] + half],
-                      "per_seed": per_seed, "wins": int(wins), "rows": int(rows),
-                      "lm_rmse": float(np.mean([a["lm"] for c in mine for a in c["axes"]])),
-                      "fir_rmse": float(np.mean([a["fir"] for c in mine for a in c["axes"]])),
-                      "temp_span_c": float(np.mean([c["temp_span_c"] for c in mine]))})
+    rungs = [_rung_row(spec, sensor, v, [c for c in cells if c["rung"] == v], j) for v in spec.rungs]
+    h = holm([r["p"] for r in rungs])
+    for r, rej, adj, thr in zip(rungs, h["reject"], h["p_adjusted"], h["thresholds"]):
+        r.update(holm_reject=rej, p_holm=adj, holm_threshold=thr)
+    k = corrected_crossover(h["reject"])
     below = [r for r in rungs if r["ci95"] is not None and r["ci95"][1] < 1.0]
-    cross = min(below, key=lambda r: r["rung"]) if below else None
-    return {"ladder": spec.name, "spec": spec.to_dict(), "rungs": rungs,
-            "crossover": None if cross is None else {"rung": cross["rung"], "room": cross["room"],
-                                                      "lm_over_fir": cross["lm_over_fir"], "ci95": cross["ci95"]},
-            "cells": cells}
+
+    def brief(r):
+        return None if r is None else {x: r[x] for x in ("rung", "room", "lm_over_fir", "ci95", "p", "p_holm",
+                                                          "outside_datasheet")}
+    ds = datasheet_range(sensor)
+    tr = trend([r["rung"] for r in rungs], [[math.log(x) for x in r["per_seed"] if x > 0] for r in rungs])
+    return {"sensor": sensor, "rungs": rungs, "crossover": brief(None if k is None else rungs[k]),
+            "first_ci_below_1": brief(below[0] if below else None),
+            "holm": {"alpha": h["alpha"], "m": h["m"], "rejected": [r["rung"] for r in rungs if r["holm_reject"]]},
+            "trend": tr, "datasheet": {"nonlinearity_pct_fs": ds.nonlinearity_pct_fs, "basis": ds.basis,
+                                       "source": ds.source, "operating_c": ds.operating_c}}
 
 
-# -- the report ---------------------------------------------------------------------------------
-def report_markdown(result: dict) -> str:
-    sp = result["spec"]
-    axis = sp["ratio_axis"]
-    lines = [f"# Ladder: {result['ladder']}", "",
-             sp.get("about") or "",
-             "",
-             f"Part `{sp['sensor']}` with {sp['base'] or 'no overrides'}; climbing `{sp['vary']}`. "
-             f"Per seed (unit) {', '.join(sp['train'])} train (one power-up each, per-drive offsets), "
-             f"{sp['test']} tests (a new power-up), {sp['truth']} truth, features `{sp['features']}`, "
-             f"LM with {sp['hidden']} hidden units against fir, axes {sp['axes']}; {sp['seeds']} seeds.",
-             "",
-             f"| {sp['vary']} | room on {axis} (nonlinear / white) | LM/fir | 95 % CI | LM wins | "
-             "LM RMSE | fir RMSE | test drive span (K) |",
-             "|---|---|---|---|---|---|---|---|"]
-    for r in result["rungs"]:
-        ci = "n/a" if r["ci95"] is None else f"{r['ci95'][0]:.3f}–{r['ci95'][1]:.3f}"
-        room = "n/a" if r["room"] is None else f"{r['room']:.3g}"
-        lines.append(f"| {r['rung']:g} | {room} | {r['lm_over_fir']:.3f} | {ci} | {r['wins']}/{r['rows']} | "
-                     f"{r['lm_rmse']:.4g} | {r['fir_rmse']:.4g} | {r['temp_span_c']:.1f} |")
-    c = result["crossover"]
-    lines += ["", ("**Crossover:** none of the rungs has a CI of LM/fir wholly below 1: on this part a closed "
-                   "form is as good as the network throughout." if c is None else
-                   f"**Crossover:** room {c['room']:.3g} on {axis} (rung {sp['vary']} = {c['rung']:g}): the "
-                   f"smallest rung where the 95 % CI of LM/fir ({c['ci95'][0]:.3f}–{c['ci95'][1]:.3f}) lies "
-                   "below 1."), ""]
-    return "\n".join(lines)
-
-
-def crossover_line(result: dict) -> str:
-    c = result["crossover"]
-    if c is None:
-        return f"crossover: none (no rung of {result['ladder']} has LM/fir's CI below 1)"
-    return (f"crossover: room {c['room']:.3g} (nonlinear residual / white noise on {result['spec']['ratio_axis']}) at "
-            f"{result['spec']['vary']} = {c['rung']:g}: LM/fir {c['lm_over_fir']:.3f} "
-            f"(CI {c['ci95'][0]:.3f}-{c['ci95'][1]:.3f})")
+def summarize(spec: LadderSpec, cells: list[dict], presets: tuple[str, ...] | None = None) -> dict:
+    """Every preset's :func:`summarize_preset` (``by_preset``, in ``presets``' order; a cell without
+    ``sensor`` is the spec's part) and the cells."""
+    presets = tuple(presets or dict.fromkeys(c.get("sensor", spec.sensor) for c in cells))
+    by = {p: summarize_preset(spec, p, [c for c in cells if c.get("sensor", spec.sensor) == p]) for p in presets}
+    return {"ladder": spec.name, "spec": spec.to_dict(), "presets": list(presets), "by_preset": by, "cells": cells}
 
 
 def plot_ladder(result: dict, path) -> None:
@@ -401,13 +434,9 @@ def plot_ladder(result: dict, path) -> None:
 
 def write_outputs(result: dict, out: Path) -> dict:
     """``ladder.json``, ``ladder.md`` and ``ladder.png`` in ``out`` (atomic writes)."""
-
-
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "ladder.json", "report": out / "ladder.md", "plot": out / "ladder.png"}
     write_text(paths["json"], json.dumps(result, indent=1, sort_keys=True) + "\n")
     write_text(paths["report"], report_markdown(result))
     plot_ladder(result, paths["plot"])
     return {k: str(v) for k, v in paths.items()}
-
-
