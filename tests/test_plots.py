@@ -181,7 +181,7 @@ def test_ladder_png_axes_start_where_the_quantities_do_and_labels_do_not_collide
         # rungs outside the datasheet: hollow markers on those three, a shaded band, both in the legend
         hollow = [ln for ln in ax.lines if ln.get_label().startswith("LM / fir, rung outside")]
         assert len(hollow) == 1 and len(hollow[0].get_xdata()) == 3 and hollow[0].get_markerfacecolor() in ("white", "w")
-        assert any("outside the datasheet" in t for t in legend) and ax.patches
+        assert any("rooms of the rungs outside the datasheet" in t.replace("\n", " ") for t in legend) and ax.patches
         assert "trend: decreasing" in ax.get_title()
         assert_legends_off_the_data(fig)
     finally:

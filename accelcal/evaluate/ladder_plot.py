@@ -44,8 +44,8 @@ def _panel(ax, res: dict, result: dict, name: str) -> list[dict]:
     LM/fir is a positive ratio: a log axis (2x better and 2x worse equally far from the tie); a CI
     whose t interval reaches 0 or below (two or three seeds) runs to the axis' edge with a marker
     that says so. The room is >= 0: its axis starts at 0, with non-negative ticks only. A rung
-    outside the preset's datasheet (``outside_datasheet``) is drawn hollow, and the room beyond the
-    last rung inside it shaded. A rung's label that would cover another (or the legend) is left out;
+    outside the preset's datasheet (``outside_datasheet``) is drawn hollow, and the rooms beyond the
+    last rung inside it shaded where the rooms keep the rungs' order. A rung's label that would cover another (or the legend) is left out;
     the caption lists every rung's room. The crossover line is the corrected one (Holm)."""
     from matplotlib.ticker import FixedLocator, FuncFormatter, LogLocator, NullFormatter, NullLocator
 
@@ -71,12 +71,11 @@ def _panel(ax, res: dict, result: dict, name: str) -> list[dict]:
         ax.axvline(c["room"], color=cross_c, lw=1.2, ls=":", zorder=0,
                    label=f"crossover: room {c['room']:.3g}\n(Holm-corrected, holds to the top rung)")
     ax.axhline(1.0, color=FLOOR, lw=0.9, ls="--", zorder=0, label="tie (LM = fir)")
-    if out.any():
-        inside = x[~out]
-        edge = float(inside.max()) if len(inside) else 0.0
-        first_out = float(x[out].min())
-        ax.axvspan((edge + first_out) / 2 if len(inside) else 0.0, top, color=FLOOR, alpha=0.12, lw=0, zorder=0,
-                   label="rungs outside the datasheet\n(hollow markers)")
+    # the band only where the rooms keep the rungs' order across the datasheet's edge (a part with a
+    # large fixed nonlinearity, `paper`, has rooms that do not): else it would cover rungs inside
+    if out.any() and (not (~out).any() or float(x[out].min()) > float(x[~out].max())):
+        edge = (float(x[~out].max()) + float(x[out].min())) / 2 if (~out).any() else 0.0
+        ax.axvspan(edge, top, color=FLOOR, alpha=0.12, lw=0, zorder=0, label="rooms of the rungs outside\nthe datasheet")
     lo = np.where(ci_lo > 0, ci_lo, y0)       # a CI reaching <= 0 runs to the axis' edge
     ax.errorbar(x, m, yerr=[m - lo, ci_hi - m], fmt="-", color=main_c, capsize=3, zorder=2)
     ax.plot(x[~out], m[~out], "o", color=main_c, zorder=3, label="LM / fir: mean over seeds,\nbar 95 % CI")
@@ -102,7 +101,7 @@ def _panel(ax, res: dict, result: dict, name: str) -> list[dict]:
     vary = result["spec"]["vary"]
     rungs = ", ".join(f"{r['rung']:g} -> {r['room']:.3g}" for r in rs)
     ax.set_xlabel(f"nonlinear room: residual / white noise on {result['spec']['ratio_axis']} (test drive)\n"
-                  + textwrap.fill(f"point labels: the rung ({vary}); rung -> room: {rungs}", 110), fontsize=9)
+                  + textwrap.fill(f"point labels: the rung ({vary}); rung -> room: {rungs}", 90), fontsize=9)
     ax.set_ylabel("test RMSE, LM / fir (log; below 1: LM better)")
     t = res.get("trend") or {}
     ax.set_title(f"{result['ladder']}: {vary} on {name}" + (f"; trend: {t['verdict']}" if t else ""), fontsize=9)
