@@ -63,17 +63,20 @@ def test_a_small_ladder_end_to_end(tmp_path, capsys):
     spec = tmp_path / "tiny.toml"
     spec.write_text(SMALL)
     out = tmp_path / "out"
-    assert main(["ladder", str(spec), "--out", str(out), "--workers", "1", "--json", "--quiet"]) == 0
+    assert main(["ladder", str(spec), "--out", str(out), "--workers", "1", "--json", "--quiet",
+                 "--presets", "adxl355,paper"]) == 0
     r = json.loads(capsys.readouterr()[0])
     assert {p.name for p in out.iterdir()} == {"ladder.json", "ladder.md", "ladder.png"}
-    assert r["presets"] == ["adxl355"]          # no --presets: the spec's part
+    assert r["presets"] == ["adxl355", "paper"]
+    paper = r["by_preset"]["paper"]
+    assert [x["outside_datasheet"] for x in paper["rungs"]] == [False, True]          # 4 % FS vs 0.3 % FS
     lo, hi = r["by_preset"]["adxl355"]["rungs"]
     assert 0.95 <= lo["lm_over_fir"] <= 1.05 and lo["room"] < 0.05       # nothing to learn: a tie
     assert hi["lm_over_fir"] < 0.8 and hi["room"] > 1.0                 # 4 % FS on +-2 g: LM learns it
-    assert r["crossover_line"].startswith("crossover adxl355")
+    assert r["crossover_line"].startswith("crossover adxl355") and "\ncrossover paper" in r["crossover_line"]
     assert not lo["outside_datasheet"] and hi["outside_datasheet"]       # 4 % FS against 0.1 % FS
     full = json.loads((out / "ladder.json").read_text())
-    assert len(full["cells"]) == 4
+    assert len(full["cells"]) == 8 and {c["sensor"] for c in full["cells"]} == {"adxl355", "paper"}
     # a second run into the same folder does not overwrite without --force
     assert main(["ladder", str(spec), "--out", str(out), "--workers", "1", "--quiet"]) == 2
 
