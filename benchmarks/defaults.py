@@ -97,10 +97,17 @@ def summarize(rows: list[dict]) -> dict:
     worst = banded[int(np.argmax(sig))] if banded else None
     p95 = float(np.percentile(ratios, 95))
     pooled = float(np.mean(cov)) if cov else None
+    # the same rows, where the closed form on the same inputs (linear) is below raw too: a map from the
+    # training drive can help there, so LM has no excuse (the proposed wording, issue 37's closing note)
+    fixable = [r for r in helped if max(r["linear"]) < r["raw"]]
+    worse_fixable = [f"{r['preset']} {r['train']}->{r['test']} {r['axis']}" for r in fixable if max(r["lm"]) >= r["raw"]]
+    wide = [f"{r['preset']} {r['train']}->{r['test']} {r['axis']}" for r, v in zip(banded, sig) if v > 2.0]
     checks = {"lm_below_raw": not worse, "lm_over_fir_p95": p95 <= 1.05,
               "coverage_pooled": pooled is not None and 0.90 <= pooled <= 0.98,
               "sigma_over_rmse": bool(sig) and max(sig) <= 2.0}
     return {"lm_below_raw": {"rows": len(helped), "lm_worse_rows": worse},
+            "lm_below_raw_where_linear_is": {"rows": len(fixable), "lm_worse_rows": worse_fixable},
+            "sigma_over_rmse_above_2": {"rows": len(banded), "wide_rows": wide},
             "lm_over_fir_p95": p95, "lm_over_fir_max": float(ratios.max()),
             "coverage_pooled": pooled, "coverage_min_row": min(float(np.mean(r["lm_coverage"])) for r in banded)
             if banded else None,

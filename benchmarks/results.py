@@ -5,11 +5,11 @@ what this script measures by running the commands a user runs (``accelcal demo``
 ``benchmarks/generalize.py``, ``benchmarks/online.py``, ``benchmarks/drive_offsets.py`` (twice),
 ``accelcal stress roads-drivers``, ``accelcal ladder`` (both shipped ladders; the nonlinearity ladder on
 every shipped preset with a nonlinear term, ``--presets all``),
-``benchmarks/cold_start.py``), each with
+``benchmarks/cold_start.py``, ``benchmarks/defaults.py``), each with
 ``--json``. The filled-in
 values are stored in ``benchmarks/results.json`` beside the document, so that:
 
-* ``--write`` measures, stores the values and writes RESULTS.md (about 16 minutes on 2 cores);
+* ``--write`` measures, stores the values and writes RESULTS.md (about 20 minutes on 2 cores);
 * ``--check`` measures and compares every figure as printed with the stored values, and the committed
   document with their rendering: the JSON lists each figure that no longer holds (``stale``) and each
   line of RESULTS.md edited by hand (``hand_edited``); ``pass`` is false when either has one;
@@ -201,6 +201,28 @@ def _ladder_presets(result: dict) -> str:
     return "\n".join(lines)
 
 
+def _defaults_table(res: dict) -> str:
+    """benchmarks/defaults.py's rows: per pair and axis raw, floor_blind, LM (mean and worst of the seeds), fir,
+    linear, LM's coverage and mean sigma / RMSE."""
+    lines = ["| part | train -> test | axis | raw | floor_blind | LM mean (worst) | fir | linear | LM cov | LM sigma / rmse |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in res["rows"]:
+        cov = [c for c in r["lm_coverage"] if c is not None]
+        sig = [v for v in r["lm_sigma_mean"] if v is not None]
+        lm = sum(r["lm"]) / len(r["lm"])
+        fb = "-" if r["floor_blind"] is None else f"{r['floor_blind']:.4f}"
+        lines.append(f"| {r['preset']} | {r['train']} -> {r['test']} | {r['axis']} | {r['raw']:.4f} | {fb} | "
+                     f"{lm:.4f} ({max(r['lm']):.4f}) | {sum(r['fir']) / len(r['fir']):.4f} | "
+                     f"{sum(r['linear']) / len(r['linear']):.4f} | "
+                     f"{'-' if not cov else f'{sum(cov) / len(cov):.3f}'} | "
+                     f"{'-' if not sig or lm <= 0 else f'{sum(sig) / len(sig) / lm:.2f}'} |")
+    return "\n".join(lines)
+
+
+def _listed(rows: list[str]) -> str:
+    return "; ".join(rows) or "none"
+
+
 def _derived(src: dict) -> dict:
     demo = src["demo"]["results"]
     cal = [r for r in demo if r["trainer"] in ("lm", "gn", "gd", "adam", "linear", "fir") and not r["unexcited"]]
@@ -222,7 +244,11 @@ def _derived(src: dict) -> dict:
             "ladder_nl_presets": _ladder_presets(src["ladder_nl"]),
             "ladder_temp_table": _ladder_table(src["ladder_temp"]),
             "ladder_temp_crossover": _crossover(src["ladder_temp"]),
-            "ladder_temp_trend": _trend(src["ladder_temp"]["by_preset"][src["ladder_temp"]["presets"][0]])}
+            "ladder_temp_trend": _trend(src["ladder_temp"]["by_preset"][src["ladder_temp"]["presets"][0]]),
+            "defaults_table": _defaults_table(src["defaults"]),
+            "defaults_worse": _listed(src["defaults"]["lm_below_raw"]["lm_worse_rows"]),
+            "defaults_worse_fixable": _listed(src["defaults"]["lm_below_raw_where_linear_is"]["lm_worse_rows"]),
+            "defaults_wide": _listed(src["defaults"]["sigma_over_rmse_above_2"]["wide_rows"])}
 
 
 def measure(log=print) -> dict:
@@ -244,7 +270,9 @@ def measure(log=print) -> dict:
                                       "--presets", "all", "--json", "--quiet"]),
                  ("ladder_temp", cli + ["ladder", "temperature-ladder", "--out", str(Path(tmp) / "ladder-temp"),
                                         "--json", "--quiet"]),
-                 ("cold_start", [py, str(ROOT / "benchmarks" / "cold_start.py"), "--json"])]
+                 ("cold_start", [py, str(ROOT / "benchmarks" / "cold_start.py"), "--json"]),
+                 ("defaults", [py, str(ROOT / "benchmarks" / "defaults.py"), "--json", "--cache",
+                               str(Path(tmp) / "defaults-drives")])]
         for name, cmd in steps:
             log(f"results: {name} ...")
             src[name] = _run_json(cmd, env)
