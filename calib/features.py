@@ -77,7 +77,7 @@ class FeatureSpec:
         if self.temperature:
             cols.append("temp")
         if self.gyro:
-            cols += gyro_columns(drive)
+            cols += gyro_columns(drive, self.name)
         return cols
 
     def to_dict(self) -> dict:
@@ -114,22 +114,39 @@ class FeatureSpec:
         if self.temperature:
             parts.append(np.asarray(drive["temp"], dtype=np.float64))
         if self.gyro:
-            parts += [np.asarray(drive[c], dtype=np.float64) for c in gyro_columns(drive)]
+            parts += [np.asarray(drive[c], dtype=np.float64) for c in gyro_columns(drive, self.name)]
         return np.stack(parts, axis=1)
 
 
-def gyro_columns(drive=None) -> list[str]:
+def gyro_columns(drive=None, name: str = "gyro") -> list[str]:
     """The rate columns the gyro inputs read: the gyro's output ``w_raw_*``, what a real car's IMU gives
     the calibrator. A drive without them (a part with no gyro) is bad input: the true rate ``w_true_*``
-    is the simulator's truth, which no calibrator may read (issue 37: the feature set silently read it)."""
+    is the simulator's truth, which no calibrator may read (issue 37: the feature set silently read it).
+    ``name``: the feature set, for the message."""
     cols = [f"w_raw_{a}" for a in AXES]
     if drive is not None and not all(c in drive for c in cols):
         sensor = drive.record.sensor
         part = f"the {sensor.name} preset" if sensor is not None and sensor.name else "its part"
-        raise BadInput(f"the features read the gyro ({', '.join(cols)}), and this drive has none ({part} has no "
-                       "gyro): use a feature set without it (e.g. --features full)", field="--features",
+        raise BadInput(no_gyro(name, f"this drive has none ({part} has no gyro)"), field="--features",
                        source=str(drive.path) if getattr(drive, "path", None) else None)
     return cols
+
+
+def no_gyro(name: str, why: str, field: str | None = "--features") -> str:
+    """The one line that refuses feature set ``name`` reading the gyro where ``why`` says there is none
+    (``field``: the flag or key the set was given by, for the hint)."""
+    full = f"{field} full" if field and field.startswith("--") else "'full'"
+    return (f"the feature set {name!r} reads the gyro ({', '.join(f'w_raw_{a}' for a in AXES)}), and {why}: "
+            f"use a feature set without it (e.g. {full})")
+
+
+def check_part(spec: "FeatureSpec", *, has_gyro: bool, part: str, source: str | None = None,
+               field: str | None = "--features") -> None:
+    """BadInput when ``spec`` needs a sensor the part (``part``, e.g. ``"the paper preset"``) lacks: for
+    commands that simulate the drives (demo, stress, ladder), before anything is simulated; a drive in
+    hand is checked by :func:`gyro_columns` itself."""
+    if spec.gyro and not has_gyro:
+        raise BadInput(no_gyro(spec.name, f"{part} has no gyro", field), source=source, field=field)
 
 
 def delay(col: np.ndarray, k: int) -> np.ndarray:

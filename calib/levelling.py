@@ -64,10 +64,15 @@ def level(drive: Drive, gravity: float, where: str, tau_s: float = TAU_S) -> tup
     """``drive`` with the column :data:`COLUMN` = a_enc - g sin(theta_hat) added (module docstring), and what
     the levelling did: the RMS of theta_hat (deg) and of the correction (m/s^2). BadInput naming ``where``
     when the drive has no gyro (``w_raw_y``) or no encoder acceleration."""
-    for c in ("a_enc", "w_raw_y"):
-        if c not in drive:
-            why = "a part with a gyro (a preset with a [gyro] table)" if c == "w_raw_y" else "an encoder reference"
-            raise BadInput(f"column {c!r} is missing: --level gyro needs {why}", source=where)
+    if "a_enc" not in drive:
+        raise BadInput("column 'a_enc' is missing: --level gyro needs an encoder reference", source=where)
+    if "w_raw_y" not in drive:
+        # the gyro's output only: the drive's true rate w_true_y is the simulator's truth (issue 37)
+        sensor = drive.record.sensor
+        part = f"the {sensor.name} preset" if sensor is not None and sensor.name else "its part"
+        raise BadInput(f"'gyro' levels the encoder by the gyro's pitch rate (w_raw_y), and this drive has none "
+                       f"({part} has no gyro): use --level none, or a part with a gyro (a preset with [gyro] enabled)",
+                       source=where, field="--level")
     theta = gyro_pitch(drive["t"], drive["w_raw_y"], tau_s)
     corr = gravity * np.sin(theta)
     cols = dict(drive.columns)

@@ -43,6 +43,10 @@ METHODS = ("none", "standstill", "kalman")
 #: 1-sigma prior of an uncalibrated raw axis's offset, m/s^2: 0.5 m/s^2 = 51 mg, above the zero-g
 #: offset of every shipped preset (consumer 20 mg 3-sigma, sim/sensor/presets): wide, so the data decide
 RAW_PRIOR_SIGMA = 0.5
+#: the least per-sample noise handed to the standstill estimator, m/s^2 (1e-12: 0.1 pg, below every shipped
+#: part's noise by orders): a model of a part without noise (the ``ideal`` preset trained on the truth) has a
+#: validation scatter of 0 on an axis, which the estimator's weights cannot take (it refused it as bad input)
+NOISE_FLOOR = 1e-12
 
 
 def check_method(name: str) -> str:
@@ -128,6 +132,7 @@ def correct(method: str, pred: np.ndarray, std: np.ndarray | None, axes, spans, 
         nz = np.broadcast_to(np.asarray(noise_sigma, dtype=np.float64), (len(axes),))
         noise = np.full(3, float(np.mean(nz)))
         noise[idx] = nz
+        noise = np.maximum(noise, NOISE_FLOOR)
     cfg = standstill.StandstillConfig(gravity=float(gravity))
     bias, sigma, used = [], [], []
     start = 0

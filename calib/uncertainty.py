@@ -133,7 +133,10 @@ def network_cov(net: MLP, p: np.ndarray, Z: np.ndarray, sigma: np.ndarray,
     :mod:`accelcal.calib.drive_offsets` (eq. 2): the map's parameters given free offsets."""
     P = net.n_params
     A = np.zeros((P, P))
-    w = 1.0 / np.maximum(np.asarray(sigma, dtype=np.float64), 1e-300)
+    # the weights floored at float64's resolution of the normalized targets (eps of [-1, 1]): a perfect
+    # part trained on the truth (the ideal preset) has a scatter of rounding, ~1e-17, and 1/sigma^2 at
+    # that overflowed J^T W J to inf/NaN (eigh then fails or returns NaN: tests/test_poison_matrix.py)
+    w = 1.0 / np.maximum(np.asarray(sigma, dtype=np.float64), np.finfo(np.float64).eps)
     K = 0 if groups is None else int(groups.max()) + 1
     S = np.zeros((P, K, net.n_out))
     s = 0

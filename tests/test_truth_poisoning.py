@@ -10,16 +10,12 @@ lists :func:`accelcal.core.record.calib_view` strips. Short drives and few epoch
 ``make test``."""
 from __future__ import annotations
 
-import copy
-import math
-
 import numpy as np
 import pytest
-import torch
 
+import poisoncase
 from accelcal.calib.api import apply, calibrate
 from accelcal.core.drive import Drive
-from accelcal.core.record import TRUTH_COLUMNS, TRUTH_META
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.sim.pipeline import generate_drive
 
@@ -36,75 +32,22 @@ INFO_SCORES = {"floor", "wall_s"}
 PRESETS = ("consumer", "paper")
 
 
-def _nan_like(v):
-    """A metadata value with every number NaN (lists and tables kept in shape)."""
-    if isinstance(v, dict):
-        return {k: _nan_like(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_nan_like(x) for x in v]
-    if isinstance(v, (int, float)) and not isinstance(v, bool):
-        return math.nan
-    return v
-
-
 def poisoned(d: Drive, scored: tuple[str, ...], rng) -> Drive:
     """``d`` with its truth columns NaN (``scored``, the scoring truth: other finite values) and every
-    :data:`TRUTH_META` entry of its metadata NaN."""
-    cols = dict(d.columns)
-    hit = [c for c in TRUTH_COLUMNS if c in cols]
+    :data:`TRUTH_META` entry of its metadata NaN (tests/poisoncase.py)."""
+    out = poisoncase.poisoned(d, scored, rng)
+    hit, found = poisoncase.poisoned.last
     assert {"f_true_x", "a_kin_x", "w_true_x", "temp_true", "v", "qw", "a_band_x"} <= set(hit)
-    for c in hit:
-        cols[c] = rng.normal(size=d.n) * 50.0 if c in scored else np.full(d.n, np.nan)
-    meta = copy.deepcopy(d.meta)
-    found = 0
-    for path in TRUTH_META:
-        cur = meta
-        for k in path[:-1]:
-            cur = cur.get(k) if isinstance(cur, dict) else None
-        if isinstance(cur, dict) and path[-1] in cur:
-            cur[path[-1]] = _nan_like(cur[path[-1]])
-            found += 1
-    assert "turn_on" in meta["sensor"]["realized"] and math.isnan(meta["sensor"]["realized"]["turn_on"][0])
-    assert found >= 10, found
-    return Drive(cols, meta, d.path)
+    assert len(found) >= 10, found
+    return out
+
+
+_same, _model_state = poisoncase.same, poisoncase.model_state
 
 
 def _run(train, test, *, level: str, online: str, floor=oracle_floor):
     return calibrate(train, test=test, trainers=TRAINERS, reference="encoder", level=level, axes="x", hidden=(3,),
                      seed=0, floor=floor, turn_on_sigma=0.01, online=online, options=OPTIONS)
-
-
-def _same(a, b, path=""):
-    """Where two nested results differ bit for bit (NaN equal to NaN), as a list of paths."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        if a.keys() != b.keys():
-            return [f"{path}: keys {sorted(a)} != {sorted(b)}"]
-        return [d for k in a if not _clock(k) for d in _same(a[k], b[k], f"{path}/{k}")]
-    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        if len(a) != len(b):
-            return [f"{path}: lengths {len(a)} != {len(b)}"]
-        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _same(x, y, f"{path}[{i}]")]
-    if torch.is_tensor(a) or torch.is_tensor(b):
-        a, b = np.asarray(torch.as_tensor(a).detach().cpu()), np.asarray(torch.as_tensor(b).detach().cpu())
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        a, b = np.asarray(a), np.asarray(b)
-        ok = a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
-        return [] if ok else [f"{path}: arrays differ"]
-    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
-        return []
-    if hasattr(a, "__dict__") and not isinstance(a, type) and type(a) is type(b) and path.count("/") < 12:
-        return _same(vars(a), vars(b), f"{path}.{type(a).__name__}")    # a dataclass or an object of state
-    return [] if a == b else [f"{path}: {a!r} != {b!r}"]
-
-
-def _clock(key) -> bool:
-    """Wall-clock keys (``seconds``, ``wall_s``, ...): they differ between any two runs."""
-    return isinstance(key, str) and ("seconds" in key or key.startswith("wall"))
-
-
-def _model_state(m) -> dict:
-    """Everything a fitted model holds (parameters, band, offsets, online state, stop reason, ...)."""
-    return {k: v for k, v in vars(m).items()}
 
 
 #: (preset, level, the calibration's online protocol): the encoder reference plain and levelled by the

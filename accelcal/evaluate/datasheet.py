@@ -5,7 +5,9 @@ part), never the realized parameters of the simulated unit (those are the oracle
 :mod:`accelcal.evaluate.oracle`). Today that is the turn-on-to-turn-on bias repeatability, which
 ``calibrate(turn_on_sigma=)`` puts into the predictive band of a new power cycle: from a preset
 (:func:`turn_on_sigma`) or from the spec a simulated drive records beside its unit
-(:func:`drive_turn_on_sigma`, the spec's ``bias`` table, never the unit's ``realized`` one).
+(:func:`drive_turn_on_sigma`, the spec's ``bias`` table, never the unit's ``realized`` one); and
+whether the part has the sensors a feature set reads (:func:`check_features`: a gyro), before
+anything is simulated.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
+from accelcal.calib.features import check_part, resolve
 from accelcal.core.vocab import AXES
 from accelcal.sim.sensor.spec import G0
 from accelcal.sim.sensor.spec_file import load_spec
@@ -27,6 +30,18 @@ def turn_on_sigma(sensor: str, axes: Sequence[str], overrides: dict | None = Non
         return None
     mg = np.asarray(spec.bias.turn_on_mg, dtype=np.float64)
     return [float(mg[AXES.index(a)] * G0 * 1e-3) for a in axes]
+
+
+def check_features(sensor: str, features: str, axes: Sequence[str], overrides: dict | None = None, *,
+                   source: str | None = None, field: str = "--features") -> None:
+    """BadInput (one line naming ``field`` and the preset) when ``features`` reads a sensor the part
+    ``sensor`` (preset or TOML, with ``overrides``) does not have: today the gyro (``full+gyro``, a
+    custom ``gyro`` term) on a part whose spec has ``gyro.enabled = false``. Issue 37: such a drive has
+    no ``w_raw_*``, and its ``w_true_*`` is truth no calibrator may read."""
+    spec = load_spec(sensor, overrides)
+    part = f"the {sensor} preset" if "/" not in str(sensor) and not str(sensor).endswith(".toml") else \
+        f"the sensor spec {sensor}"
+    check_part(resolve(features, tuple(axes)), has_gyro=spec.gyro.enabled, part=part, source=source, field=field)
 
 
 def drive_turn_on_sigma(drives: Sequence, axes: Sequence[str]) -> list[float] | None:

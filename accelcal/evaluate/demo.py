@@ -41,7 +41,7 @@ from accelcal.core.atomic import write_json
 from accelcal.core.cache import Cache
 from accelcal.core.drive import Drive
 from accelcal.core.progress import log
-from accelcal.evaluate.datasheet import turn_on_sigma
+from accelcal.evaluate.datasheet import check_features, turn_on_sigma
 from accelcal.evaluate.demo_config import AUTO_WORKERS, DemoConfig
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.evaluate.pool import WorkerPool
@@ -168,6 +168,8 @@ def _announce(cfg: DemoConfig, r: int, seeds: dict) -> None:
 def run_demo(cfg: DemoConfig) -> DemoRun:
     """Generate every repeat's drives, train and score every trainer, write every output but the recording."""
     cfg = cfg.validate()
+    # features the part cannot feed (full+gyro without a gyro) are refused before any drive is simulated
+    check_features(cfg.sensor, cfg.features, cfg.axes)
     cfg.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     workers = cfg.workers if cfg.workers is not None else _auto_workers(cfg)

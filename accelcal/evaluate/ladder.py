@@ -33,7 +33,7 @@ import torch
 from scipy import signal
 
 from accelcal.calib.api import calibrate
-from accelcal.calib.features import resolve
+from accelcal.calib.features import check_part, resolve
 from accelcal.core import resources
 from accelcal.core.resources import LADDER_KIND as KIND, is_ladder
 from accelcal.core.atomic import atomic_path, write_text
@@ -190,18 +190,23 @@ def _check_names(spec: LadderSpec, bad) -> None:
     if spec.vary.startswith("drive."):
         if spec.vary != "drive.temp_swing_c":
             raise bad("vary", f"the one drive key a ladder climbs is 'drive.temp_swing_c', got {spec.vary!r}")
+    try:
+        features = resolve(spec.features, tuple(spec.axes))
+    except BadInput as exc:
+        raise bad("features", str(exc)) from None
     for v in spec.rungs:
         over, prof = rung_inputs(spec, v)
         try:
-            spec_file.load_spec(spec.sensor, over)
+            part = spec_file.load_spec(spec.sensor, over)
         except BadInput as exc:
             raise bad("base" if spec.vary.startswith("drive.") else "vary", f"rung {v:g}: {exc}") from None
         if prof is not None and not -60.0 <= prof.end_c <= 150.0:
             raise bad("rungs", f"rung {v:g} takes the drive to {prof.end_c:g} degC, outside [-60, 150]")
-    try:
-        resolve(spec.features, tuple(spec.axes))
-    except BadInput as exc:
-        raise bad("features", str(exc)) from None
+        try:   # the gyro's features on a part without one: refused before anything is simulated (issue 37)
+            check_part(features, has_gyro=part.gyro.enabled, part=f"the {spec.sensor} preset (rung {v:g})",
+                       field=None)
+        except BadInput as exc:
+            raise bad("features", str(exc)) from None
 
 
 def rung_inputs(spec: LadderSpec, value: float):

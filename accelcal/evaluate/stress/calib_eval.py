@@ -50,7 +50,7 @@ from accelcal.core.cache import Cache
 from accelcal.core.errors import BadInput
 
 from accelcal.calib.api import calibrate
-from accelcal.calib.features import resolve
+from accelcal.calib.features import check_part, resolve
 from accelcal.calib.protocol import reference_columns
 from accelcal.calib.registry import TRAINERS
 from accelcal.calib.signals import STANDARD_GRAVITY
@@ -123,15 +123,19 @@ def check(spec) -> None:
     except BadInput as exc:
         raise BadInput(str(exc), source=where, field="reference") from None
     try:
-        resolve(spec.features, tuple(spec.axes))
+        features = resolve(spec.features, tuple(spec.axes))
     except BadInput as exc:
         raise BadInput(str(exc), source=where, field="features") from None
     for v in sensor_variants(spec):
         sensor, _ = split_params(dict(v.params), where)
         try:
-            spec_file.load_spec(v.preset, sensor or None)
+            part = spec_file.load_spec(v.preset, sensor or None)
         except BadInput as exc:
             raise BadInput(f"sensor {v.label!r}: {exc}", source=where, field="sensors") from None
+        # a feature set the part cannot feed (the gyro's on a part without one) is refused here, before any
+        # cell is simulated, not in every cell (issue 37: w_true_* is truth)
+        check_part(features, has_gyro=part.gyro.enabled, part=f"sensor {v.label!r} (the {v.preset} preset)",
+                   source=where, field="features")
 
 
 @contextlib.contextmanager
