@@ -138,7 +138,8 @@ def network_cov(net: MLP, p: np.ndarray, Z: np.ndarray, sigma: np.ndarray,
     P = net.n_params
     A = np.zeros((P, P))
     # sigma is in normalized output units (targets in [-1, 1]): below SIGMA_FLOOR it is rounding (an ideal part
-    # fits exactly), and weights of 1/1e-300 overflow J^T W J to inf, then eigh fails
+    # trained on the truth fits to ~1e-17), and weights of 1/1e-300 overflowed J^T W J to inf, then eigh failed
+    # (tests/test_poison_matrix.py, benchmarks/defaults.py)
     w = 1.0 / np.maximum(np.asarray(sigma, dtype=np.float64), SIGMA_FLOOR)
     K = 0 if groups is None else int(groups.max()) + 1
     S = np.zeros((P, K, net.n_out))
