@@ -53,7 +53,7 @@ OPTIONS = {"lm": {"epochs": 3}}
 #: where the scoring truth is not the training target)
 FLOORS = {"floor_static", "floor_filtered", "floor_blind", "raw_beats_floor_blind", "beats_floor", "noise_rms",
           "noise_source", "unexcited"}
-SCORES = FLOORS | {"rmse", "raw_rmse", "reduction_pct", "max_error", "coverage_2sigma", "truth_rms"}
+SCORES = FLOORS | {"rmse", "raw_rmse", "rmse_in_envelope", "rmse_out_of_envelope", "reduction_pct", "max_error", "coverage_2sigma", "truth_rms"}
 ALL = list(itertools.product(PRESETS, FEATURES, PROTOCOLS))
 
 

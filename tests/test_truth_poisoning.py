@@ -23,7 +23,8 @@ TRAINERS = ("lm", "gn", "gd", "adam", "linear", "fir", "none")
 OPTIONS = {"lm": {"epochs": 8}, "gn": {"epochs": 4}, "gd": {"epochs": 5}, "adam": {"epochs": 5}}
 #: a row's scores against the truth and what follows from them (the floors among them); the rest of
 #: the row (iterations, stop reason, band width, envelope, ...) must not move
-SCORES = {"rmse", "raw_rmse", "rmse_in_envelope", "rmse_out_of_envelope", "reduction_pct", "max_error", "coverage_2sigma", "floor_static", "floor_filtered",
+SCORES = {"rmse", "raw_rmse", "rmse_in_envelope", "rmse_out_of_envelope", "reduction_pct", "max_error",
+          "coverage_2sigma", "floor_static", "floor_filtered",
           "floor_blind", "raw_beats_floor_blind", "beats_floor", "truth_rms", "noise_rms", "noise_source",
           "unexcited", "seconds"}
 #: report info keys that are scores, floors or wall time
