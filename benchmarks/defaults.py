@@ -86,10 +86,12 @@ def pair_rows(out: dict, pair) -> list[dict]:
 
 
 def summarize(rows: list[dict]) -> dict:
+    """The issue's four checks over ``rows``. Rows whose raw error is rounding (below :data:`EXACT`: the ideal
+    part) count nowhere: a ratio or a coverage of errors of 1e-16 m/s^2 measures float64, not a calibration."""
+    rows = [r for r in rows if r["raw"] > EXACT]
     helped = [r for r in rows if r["floor_blind"] is not None and r["raw"] > BLIND_MARGIN * r["floor_blind"]]
     worse = [f"{r['preset']} {r['train']}->{r['test']} {r['axis']}" for r in helped
              if max(r["lm"]) >= r["raw"]]
-    # an ideal part's fir error is rounding (1e-16 m/s^2): a ratio there measures nothing
     ratios = np.concatenate([np.asarray(r["lm"]) / np.asarray(r["fir"]) for r in rows if min(r["fir"]) > EXACT])
     cov = [c for r in rows for c in r["lm_coverage"] if c is not None]
     banded = [r for r in rows if r["lm_sigma_mean"][0] is not None]

@@ -2,7 +2,7 @@
 
 Every figure in RESULTS.md is a ``{{source/path|format}}`` placeholder of the template, filled from
 what this script measures by running the commands a user runs (``accelcal demo``, ``accelcal paper``,
-``benchmarks/generalize.py``, ``benchmarks/online.py``, ``benchmarks/drive_offsets.py`` (twice),
+``benchmarks/generalize.py``, ``benchmarks/online.py``, ``benchmarks/drive_offsets.py`` (three network sizes),
 ``accelcal stress roads-drivers``, ``accelcal ladder`` (both shipped ladders; the nonlinearity ladder on
 every shipped preset with a nonlinear term, ``--presets all``),
 ``benchmarks/cold_start.py``, ``benchmarks/defaults.py``), each with
@@ -264,6 +264,7 @@ def measure(log=print) -> dict:
                  ("online", [py, str(ROOT / "benchmarks" / "online.py"), "--json"]),
                  ("offsets_h3", [py, str(ROOT / "benchmarks" / "drive_offsets.py"), "--json", "--hidden", "3"]),
                  ("offsets_h5", [py, str(ROOT / "benchmarks" / "drive_offsets.py"), "--json", "--hidden", "5"]),
+                 ("offsets_h10", [py, str(ROOT / "benchmarks" / "drive_offsets.py"), "--json", "--hidden", "10"]),
                  ("roads_sweep", cli + ["stress", str(ROOT / "sweeps" / "roads-drivers.toml"), "--out",
                                         str(Path(tmp) / "roads"), "--workers", "2", "--json", "--quiet"]),
                  ("ladder_nl", cli + ["ladder", "nonlinearity-ladder", "--out", str(Path(tmp) / "ladder-nl"),
