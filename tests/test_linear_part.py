@@ -1,6 +1,7 @@
 """The validation choice between a residual network and its own linear part (calib/linear_part.py, issue 37),
 and the plain command's defaults."""
 import numpy as np
+import pytest
 import torch
 
 from accelcal.calib.api import calibrate
@@ -67,3 +68,18 @@ def test_the_plain_command_calibrates_every_axis_from_the_three_raw_axes():
     args = build_parser().parse_args(["calibrate", "a.parquet"])
     assert args.features == PLAIN_FEATURES == "xyz" and args.axes is None      # resolved in run()
     assert PLAIN_AXES == "xyz"
+
+
+def test_the_error_inside_and_outside_the_envelope_recombine_to_the_rmse():
+    """The rows' split (calib/stages/score.py envelope_split): n_in e_in^2 + n_out e_out^2 = n e^2."""
+    train, test = synthetic_drive(2000, seed=3), synthetic_drive(3000, seed=4)
+    rep = calibrate([train], test=[test], trainers=("lm", "linear"), features="xyz", axes="xyz",
+                    with_uncertainty=False)
+    for a in "xyz":
+        r = rep.row("lm", a)
+        frac = r["out_of_envelope_pct"] / 100.0
+        assert 0.0 < frac < 1.0
+        both = (1 - frac) * r["rmse_in_envelope"] ** 2 + frac * r["rmse_out_of_envelope"] ** 2
+        assert both == pytest.approx(r["rmse"] ** 2, rel=1e-9)
+        lin = rep.row("linear", a)           # an affine map has no envelope: no split
+        assert lin["rmse_in_envelope"] is None and lin["rmse_out_of_envelope"] is None
