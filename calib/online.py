@@ -192,14 +192,26 @@ def rescore(report, test_drives, method: str, gravity: float = STANDARD_GRAVITY)
         res = correct_model(method, model, pred, std, spans, gravity)
         preds[name], used = res.pred, res.info["drives"]
         err = te_truth - res.pred
-        cover = np.mean(np.abs(err) <= 2.0 * res.std, axis=0)
+        # an axis without a band (NaN std: an offset-only axis, calib/stages/unexcited.py) has no coverage,
+        # as the offline rows say (accelcal.calib.uncertainty.coverage, not imported here: it pulls torch into
+        # `accelcal demo --help`, which reads this module); |err| <= 2 NaN counted every row outside and
+        # printed a coverage of 0.0 (issue 37)
+        inside = np.abs(err) <= 2.0 * res.std
+        cover = inside.mean(axis=0) if len(inside) else np.full(err.shape[1], np.nan)
+        cover[np.isnan(res.std).any(axis=0)] = np.nan
         for k, r in enumerate(mine):
             rmse = float(np.sqrt(np.mean(err[:, k] ** 2)))
             raw = r["raw_rmse"]
             r.update(rmse=rmse, max_error=float(np.max(np.abs(err[:, k]))), online=method,
                      reduction_pct=None if not raw else 100.0 * (1.0 - rmse / raw),
-                     sigma_mean=float(res.std[:, k].mean()), coverage_2sigma=float(cover[k]))
+                     sigma_mean=_finite(res.std[:, k].mean()), coverage_2sigma=_finite(cover[k]))
         rows += mine
     test = {**report.test, "predictions": preds}
     return type(report)(rows, report.models, report.axes, report.reference, report.feature_spec, test,
                         {**report.info, "online": method, "online_drives": used})
+
+
+def _finite(v) -> float | None:
+    """A row's number, None where it is undefined (NaN: no band on that axis), as the offline rows have it."""
+    v = float(v)
+    return v if np.isfinite(v) else None

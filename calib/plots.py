@@ -47,15 +47,18 @@ def rmse_unit(model) -> str:
     return "m/s^2" if len(model.y_norm.hi) == 1 else "normalized targets, [-1, 1]"
 
 
-def plot_report(report, path, *, max_points: int = 4000, summary_rows=None) -> None:
+def plot_report(report, path, *, max_points: int = 4000, summary_rows=None, online_rows=None,
+                online_method: str | None = None, floor_of=None) -> None:
     """Write :func:`report_figure` to ``path`` (atomic)."""
     plt = _pyplot()
-    fig = report_figure(report, max_points=max_points, summary_rows=summary_rows)
+    fig = report_figure(report, max_points=max_points, summary_rows=summary_rows, online_rows=online_rows,
+                        online_method=online_method, floor_of=floor_of)
     _save(fig, path)
     plt.close(fig)
 
 
-def report_figure(report, *, max_points: int = 4000, summary_rows=None):
+def report_figure(report, *, max_points: int = 4000, summary_rows=None, online_rows=None,
+                  online_method: str | None = None, floor_of=None):
     """Per axis, the test-set outputs vs truth and under them each trainer's rolling RMSE against
     the truth (the outputs overlap within a line width; their errors do not), plus the
     RMSE-vs-iteration curves of the networks. One colour per trainer throughout; legends beside
@@ -63,7 +66,12 @@ def report_figure(report, *, max_points: int = 4000, summary_rows=None):
 
     ``summary_rows``: rows over repeats (:func:`accelcal.evaluate.repeat.aggregate`: ``rmse_mean``,
     ``rmse_ci95``, ``unexcited``); given, a panel of the RMSE per trainer and axis with its 95 % CI
-    (error bars) is added, unexcited axes hatched. Returns the Figure (unsaved)."""
+    (error bars) is added, unexcited axes hatched, with ``floor_of(row)`` (the row's floor, None for none:
+    the demo passes :func:`accelcal.calib.report.protocol_floor`, which this module cannot import, as
+    the report imports it) marked on each bar; with
+    ``online_rows`` (the same under the online protocol ``online_method``) a second such panel on the
+    same scale. The summary panels come first: they are the verdict, the panels below repeat 0's
+    evidence. Returns the Figure (unsaved)."""
     plt = _pyplot()
     axes = report.axes
     # a closed-form network (fir) records no iterations: no curve to draw, the title names it
@@ -72,10 +80,19 @@ def report_figure(report, *, max_points: int = 4000, summary_rows=None):
     shown = [n for n in report.test["predictions"] if report.models[n].calibrates]  # raw is drawn already
     names = list(dict.fromkeys(shown + nets + [r["trainer"] for r in (summary_rows or [])]))
     colour = dict(zip(names, palette(len(names) + len(axes))))
-    heights = [2.0, 1.3] * len(axes) + ([2.0] if summary_rows else []) + ([1.8] if nets else [])
+    summaries = [(summary_rows, None)] if summary_rows else []
+    if summary_rows and online_rows:
+        summaries.append((online_rows, online_method or "online"))
+    heights = [2.0] * len(summaries) + [2.0, 1.3] * len(axes) + ([1.8] if nets else [])
     fig, ax = plt.subplots(len(heights), 1, figsize=(11, 1.45 * sum(heights) + 0.6), squeeze=False,
                            gridspec_kw={"height_ratios": heights}, layout="constrained")
     ax = ax[:, 0]
+    for h, (rows, method) in zip(ax, summaries):
+        _summary_panel(h, rows, axes, colour, method=method, floor_of=floor_of)
+    if len(summaries) > 1:
+        ax[1].sharey(ax[0])      # one scale: the drop from offline to online is the bars' height
+    ax = ax[len(summaries):]
+    which = "repeat 0, " if summaries else ""     # under the summaries: one repeat's evidence
     t = report.test["t"]
     step = max(1, len(t) // max_points)
     win = window_samples(t, 1.0)
@@ -98,21 +115,18 @@ def report_figure(report, *, max_points: int = 4000, summary_rows=None):
         if fl and fl > NEGLIGIBLE:     # below it the floor measures a truth that does not move
             e.axhline(fl, color=FLOOR, ls="-.", lw=1.0, label=f"floor_filtered {fl:.3g} (true parameters)")
         h.set_ylabel(f"{a} [m/s^2]")
-        h.set_title(f"{a}: outputs and truth on the test rows", fontsize=9, loc="left")
+        h.set_title(f"{which}{a}: outputs and truth on the test rows", fontsize=9, loc="left")
         h.tick_params(labelbottom=False)
         legend_beside(h)
         e.sharex(h)
         e.set_ylabel(f"RMSE {a} [m/s^2]", fontsize=8)
-        e.set_title(f"{a}: each output minus truth, RMS over {win * float(np.median(np.diff(t))):.2g} s "
+        e.set_title(f"{which}{a}: each output minus truth, RMS over {win * float(np.median(np.diff(t))):.2g} s "
                     f"(log scale; lower is better)", fontsize=9, loc="left")
         if e.lines:
             log_positive(e, [ln.get_ydata() for ln in e.lines])
             legend_beside(e)
     ax[2 * len(axes) - 1].set_xlabel("t [s] (test rows)")
     row = 2 * len(axes)
-    if summary_rows:
-        _summary_panel(ax[row], summary_rows, axes, colour)
-        row += 1
     if nets:
         h = ax[row]
         for name in nets:
@@ -128,7 +142,7 @@ def report_figure(report, *, max_points: int = 4000, summary_rows=None):
         h.set_yscale("log")
         h.set_xlabel("iteration (0 drawn at 0.5)")
         h.set_ylabel(f"RMSE [{rmse_unit(report.models[nets[0]])}]", fontsize=8)
-        h.set_title("network training curves: solid training, dashed validation"
+        h.set_title(f"{which}network training curves: solid training, dashed validation"
                     + (f" ({', '.join(closed)}: closed form, no curve)" if closed else ""), fontsize=9, loc="left")
         legend_beside(h)
     fig.suptitle(f"calibration, reference {report.reference}, features {report.feature_spec.get('name')}, "
@@ -143,9 +157,11 @@ def _row_value(report, trainer, axis, key):
     return None
 
 
-def _summary_panel(h, rows, axes, colour) -> None:
+def _summary_panel(h, rows, axes, colour, method: str | None = None, floor_of=None) -> None:
     """Grouped bars: RMSE mean per trainer (groups) and axis (bars), 95 % CI as error bars; one
-    colour per axis, none of them a trainer's colour elsewhere in the figure."""
+    colour per axis, none of them a trainer's colour elsewhere in the figure; a black tick on each bar
+    at ``floor_of(row)`` (the protocol's floor: floor_blind offline, floor_static online). ``method``:
+    the online protocol the rows are under (None: offline)."""
     trainers = list(dict.fromkeys(r["trainer"] for r in rows))
     by = {(r["trainer"], r["axis"]): r for r in rows}
     width = 0.8 / max(1, len(axes))
@@ -160,12 +176,24 @@ def _summary_panel(h, rows, axes, colour) -> None:
         for b, g in zip(bars, got):
             if g.get("unexcited"):
                 b.set_hatch("//")
+        floors = np.array([np.nan if floor_of is None or floor_of(g) is None else floor_of(g) for g in got])
+        if np.isfinite(floors).any():
+            h.plot(x + (k - (len(axes) - 1) / 2) * width, floors, ls="none", marker="_", ms=9, mew=2,
+                   color="black", label="its floor" if k == 0 else None)
     h.set_xticks(x, trainers)
     h.set_yscale("log")
     n = max((r.get("n") or 0 for r in rows), default=0)
     h.set_ylabel("test RMSE [m/s^2]")
-    h.set_title(f"mean over {n} repeats, error bars 95 % CI (hatched: axis unexcited)", fontsize=9, loc="left")
+    which = ("offline (static map): " if method is None else f"online ({method}): ") if _has_protocol(rows) else ""
+    floor = "floor_bl" if method is None else "floor_st"
+    h.set_title(f"{which}mean over {n} repeats, error bars 95 % CI (hatched: axis unexcited)"
+                + (f"; black tick: {floor}" if floor_of is not None else ""), fontsize=9, loc="left")
     legend_beside(h)
+
+
+def _has_protocol(rows) -> bool:
+    """Whether the rows say which protocol scored them (a demo's do; a bare test's may not)."""
+    return any("online" in r for r in rows)
 
 
 def regression_fit(target: np.ndarray, output: np.ndarray) -> dict:

@@ -139,11 +139,12 @@ class CalibrationReport:
                          "protocol's floor (floor_bl offline, floor_st with --online)")
         lines.append(head)
 
+        # '-' where a row has no such number: None, or NaN (an axis without a band has no coverage, issue 37)
         def f(v, w, p):
-            return f"{'-':>{w}}" if v is None else f"{v:>{w}.{p}f}"
+            return f"{'-':>{w}}" if v is None or not np.isfinite(v) else f"{v:>{w}.{p}f}"
 
         def g(v, w):   # floors and ratios span decades (a floor near 0 where the truth is constant)
-            return f"{'-':>{w}}" if v is None else f"{v:>{w}.3g}"
+            return f"{'-':>{w}}" if v is None or not np.isfinite(v) else f"{v:>{w}.3g}"
 
         for r in self.rows:
             lines.append(f"{r['trainer']:<8} {r['axis']:<4} {f(r['rmse'], 9, 4)} {f(r['raw_rmse'], 9, 4)} "

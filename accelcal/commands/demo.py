@@ -41,6 +41,13 @@ def add_arguments(p):
                    help=f"the online protocol shown beside the offline one: the same models, each test output "
                         f"corrected by a causal estimate of the new power-up's offset (default {d.online}; "
                         "none: offline only; see `accelcal calibrate --help`)")
+    p.add_argument("--first-order-epochs", metavar="N|none",
+                   default="none" if d.first_order_epochs is None else str(d.first_order_epochs),
+                   help=f"epoch cap of gd and adam (default {d.first_order_epochs}; none: their own, 1000 and 3000); "
+                        "the output says in how many repeats it stopped them and whether they were still improving")
+    p.add_argument("--verbose", action="store_true",
+                   help="print the full tables (floors, raw, truth RMS, envelope, stop reasons, win rates) after the "
+                        "short ones; results.json has every number either way")
     p.add_argument("--hidden", default=",".join(str(h) for h in d.hidden),
                    help=f"hidden layer sizes (default {','.join(str(h) for h in d.hidden)})")
     p.add_argument("--workers", type=int, default=None, metavar="K",
@@ -66,6 +73,22 @@ def _check_scenarios(args) -> None:
                 raise BadInput(msg, field=flag, source=exc.source) from None
 
 
+def parse_epochs(text: str) -> int | None:
+    """``--first-order-epochs``: an integer >= 0, or ``none``."""
+    from accelcal.core.errors import BadInput
+
+    t = str(text).strip().lower()
+    if t == "none":
+        return None
+    try:
+        n = int(t)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise BadInput(f"{text!r} is not an integer >= 0 or none", field="--first-order-epochs")
+    return n
+
+
 def run(args):
     # torch, the simulator and rerun (seconds): imported here, not for `accelcal --help`
     from accelcal.evaluate.demo import finish_demo, run_demo
@@ -80,30 +103,41 @@ def run(args):
                      test=args.test, sensor=args.sensor, truth=args.truth, duration=args.duration,
                      seed=args.seed, repeats=args.repeats, reference=args.reference, timing=args.timing,
                      axes=args.axes, trainers=args.trainers, features=args.features,
-                     hidden=parse_hidden(args.hidden), online=args.online, workers=args.workers)
+                     hidden=parse_hidden(args.hidden), online=args.online, workers=args.workers,
+                     first_order_epochs=parse_epochs(args.first_order_epochs))
     demo = run_demo(cfg)
     # the demo's recording shows its test drive, which no model trained on: all of it is test
     save_drive_recording(demo.drive, demo.recording, models=demo.report.models,
                          split=split_spans(demo.drive, demo.report.info, test_drive=True))
-    return finish_demo(demo)
+    return {**finish_demo(demo), "verbose": bool(args.verbose)}
 
 
 def render(r):
+    """Per protocol its short table and verdict lines (accelcal.evaluate.demo_summary); the full tables
+    with ``--verbose``. The non-verbose output, progress lines on stderr included, stays within 40
+    lines (tests/test_demo.py)."""
     t = r["timings"]
-    lines = [f"trained on {', '.join(r['train_scenarios'])}; tested on {r['test_scenario']} (a scenario not "
-             f"trained on); {r['n_repeats']} repeats of independent drives", "offline (the static map alone):",
-             r["table"], ""]
-    if r.get("online"):
-        rest = [d.get("standstill_rows") for d in r["online"].get("estimator") or []]
-        seen = (f"; standstill rows of the test drives: {', '.join(str(n) for n in rest)}"
-                if rest and all(n is not None for n in rest) else "")
-        lines += [f"online ({r['online']['method']}: the same models, each test output less a causal estimate "
-                  f"of the new power-up's offset{seen}):", r["online"]["table"], ""]
-    lines += [
-             f"wrote {r['drive']}, {r['plot']}, {r['recording']}" + (f", {r['model']}" if r["model"] else "")
-             + " (repeat 0)",
-             f"took {t['total_s']:.1f} s (drives {t['drive_s']:.1f}, calibration {t['calibrate_s']:.1f}, "
-             f"outputs {t['outputs_s']:.1f})",
-             f"next: `rerun {r['recording']}` to look at it, `accelcal apply {r['model']} YOUR.parquet --out X` "
-             "to calibrate another drive"]
+    seeds = ", ".join(str(x["drive_seed"]) for x in r["repeats"])
+    n_pairs = max((w["n"] for w in r["wins"].values()), default=0)
+    lines = [f"demo: trained on {', '.join(r['train_scenarios'])}; tested on {r['test_scenario']} (unseen); "
+             f"{r['n_repeats']} repeats (seeds {seeds}), '{r['sensor']}' unit {r['seed']}, "
+             f"vs {r['results'][0].get('scored_against') if r['results'] else '-'}",
+             "rmse/fp: test RMSE / the protocol's floor (1: all it allows), mean +/- 95 % CI over the repeats; "
+             "cov: +/- 2 sigma coverage ('-': no band)",
+             f"lm vs X w/t/l: wins/ties/losses over {n_pairs} repeat-axis pairs, claims by a sign test at 5 %, "
+             "(r x): mean RMSE ratio; !: unexcited"]
+    for p in r["summary"]["protocols"]:
+        lines += ["", p["title"] + ":", p["table"], *p["verdict"]]
+    if r["summary"].get("budget_line"):
+        lines += ["", r["summary"]["budget_line"]]
+    if r.get("verbose"):
+        lines += ["", "offline, in full:", r["table"]]
+        if r.get("online"):
+            lines += ["", f"online ({r['online']['method']}), in full:", r["online"]["table"]]
+        lines.append("")
+    lines += [f"wrote {r['drive']}, {r['plot']}, {r['recording']}" + (f", {r['model']}" if r["model"] else "")
+              + f" (repeat 0) in {t['total_s']:.1f} s (drives {t['drive_s']:.1f}, calibration {t['calibrate_s']:.1f}, "
+              f"outputs {t['outputs_s']:.1f})",
+              f"next: `rerun {r['recording']}` to look at it, `accelcal apply {r['model']} YOUR.parquet --out X` "
+              "to calibrate another drive" + ("" if r.get("verbose") else "; --verbose for the full tables")]
     return "\n".join(lines)

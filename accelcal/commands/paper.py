@@ -87,7 +87,8 @@ def render(r):
 
 
 def _num(v, width: int, digits: int = 0) -> str:
-    return f"{'-':>{width}}" if v is None else f"{v:>{width}.{digits}f}"
+    # '-' where there is no number (None, or NaN: e.g. no band on the axis)
+    return f"{'-':>{width}}" if v is None or v != v else f"{v:>{width}.{digits}f}"
 
 
 def _rate(v) -> str:

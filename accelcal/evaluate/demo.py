@@ -35,7 +35,8 @@ from pathlib import Path
 from accelcal.calib.api import calibrate
 from accelcal.calib.online import rescore
 from accelcal.calib.signals import STANDARD_GRAVITY
-from accelcal.calib.report import CalibrationReport
+from accelcal.calib.registry import parse_trainers
+from accelcal.calib.report import CalibrationReport, protocol_floor
 from accelcal.calib.plots import plot_report
 from accelcal.core.atomic import write_json
 from accelcal.core.cache import Cache
@@ -43,6 +44,7 @@ from accelcal.core.drive import Drive
 from accelcal.core.progress import log
 from accelcal.evaluate.datasheet import turn_on_sigma
 from accelcal.evaluate.demo_config import AUTO_WORKERS, DemoConfig
+from accelcal.evaluate.demo_summary import summarize_demo
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.evaluate.pool import WorkerPool
 from accelcal.evaluate.repeat import RepeatReport, aggregate
@@ -59,6 +61,7 @@ class DemoRun:
     summary: RepeatReport          # every repeat, aggregated
     online: RepeatReport | None    # the same under cfg.online (None when "none")
     online_drives: list            # per repeat, what the estimator did on the test drive
+    budget: dict                   # what the first-order trainers' epoch cap did (first_order_budget)
     drive_path: Path
     plot_path: Path
     model_path: Path | None
@@ -73,10 +76,39 @@ def _drive(cfg: DemoConfig, scenario: str, seeds: dict, cache: Cache) -> Drive:
                           seed=seeds["drive_seed"], unit_seed=seeds["unit_seed"], cache=cache)
 
 
+#: the trainers :attr:`DemoConfig.first_order_epochs` caps
+FIRST_ORDER = ("gd", "adam")
+
+
+def first_order_options(cfg: DemoConfig) -> dict:
+    """``calibrate``'s ``options`` for the chosen first-order trainers: their epoch cap (none without one)."""
+    if cfg.first_order_epochs is None:
+        return {}
+    return {t: {"epochs": int(cfg.first_order_epochs)} for t in parse_trainers(cfg.trainers) if t in FIRST_ORDER}
+
+
 def _calibrate(cfg: DemoConfig, train: list, test: Drive, seeds: dict, turn_on) -> CalibrationReport:
     return calibrate(train, trainers=cfg.trainers, reference=cfg.reference, axes=cfg.axes,
-                     features=cfg.features, hidden=cfg.hidden, test=[test],
+                     features=cfg.features, hidden=cfg.hidden, test=[test], options=first_order_options(cfg) or None,
                      seed=seeds["weights_seed"], floor=oracle_floor, timing=cfg.timing, turn_on_sigma=turn_on)
+
+
+def first_order_budget(cfg: DemoConfig, reports) -> dict:
+    """What the epoch cap did, per capped trainer over the repeats: ``n``, ``capped`` (repeats it
+    stopped), ``improving`` (of those, the repeats whose best validation epoch was the last: still
+    improving at the cap), ``best_min``/``best_max`` (best validation epochs), ``epochs`` (run, per repeat)."""
+    out: dict = {"epochs": cfg.first_order_epochs, "trainers": {}}
+    for t in FIRST_ORDER:
+        ms = [rep.models[t] for rep in reports if t in rep.models]
+        if not ms:
+            continue
+        capped = [m.stop_reason == "epochs" for m in ms]
+        best = [int(m.best_iteration) for m in ms]
+        out["trainers"][t] = {"n": len(ms), "capped": sum(capped),
+                              "improving": sum(c and b == int(m.iterations) for c, b, m in zip(capped, best, ms)),
+                              "best_min": min(best), "best_max": max(best), "best": best,
+                              "epochs_run": [int(m.iterations) for m in ms]}
+    return out
 
 
 def _drive_task(task) -> Drive:
@@ -198,9 +230,10 @@ def run_demo(cfg: DemoConfig) -> DemoRun:
     report = reports[0]
     drive_path = first_test.save(cfg.out / "drive.parquet")
     model_path = report.models["lm"].save(cfg.out / "lm.model.npz") if "lm" in report.models else None
-    plot_report(report, cfg.out / "comparison.png", summary_rows=summary.rows)
+    plot_report(report, cfg.out / "comparison.png", summary_rows=summary.rows,
+                online_rows=None if online is None else online.rows, online_method=cfg.online, floor_of=protocol_floor)
     return DemoRun(cfg=cfg, drive=first_test, report=report, summary=summary, online=online,
-                   online_drives=online_drives, drive_path=drive_path,
+                   online_drives=online_drives, budget=first_order_budget(cfg, reports), drive_path=drive_path,
                    plot_path=cfg.out / "comparison.png", model_path=model_path, recording=cfg.out / "recording.rrd",
                    timings=timings, started=t0, outputs_started=t2)
 
@@ -228,8 +261,9 @@ def finish_demo(run: DemoRun) -> dict:
            "hidden": list(cfg.hidden), "axes": cfg.axes, "reference": cfg.reference,
            "first_repeat": {"info": run.report.info, "features": run.report.feature_spec,
                             "table": run.report.table()},
-           "timings": timings, "table": run.summary.table(),
+           "timings": timings, "table": run.summary.table(), "first_order_epochs": cfg.first_order_epochs,
            "online": None if run.online is None else {"method": cfg.online, **run.online.to_dict(),
                                                       "estimator": run.online_drives, "table": run.online.table()}}
+    out["summary"] = summarize_demo(out, run.budget)
     write_json(cfg.out / "results.json", out)
     return out

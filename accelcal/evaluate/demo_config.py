@@ -3,12 +3,18 @@ reads its defaults to build ``--help`` without importing torch and the simulator
 
 The default protocol, measured (consumer unit 0, dynamic truth, band-limited truth f_band): the
 training mix covers x from -7.0 to 3.9 m/s^2 (highway, accel-brake) and y from -7.9 to 8.0
-(slalom); the test scenario ``u-turn`` is in none of it and excites every axis: with drive seeds
-0, 2, 4, 6, 8 (the five repeats) the RMS of its truth about the mean is 0.88-1.61 (x), 1.85-2.39
-(y) and 0.12-0.15 (z) m/s^2, against a noise of ~0.0056 (floor_static). Seeds are 2 apart because
-highway-env draws the same traffic for some neighbouring seeds (u-turn 0 and 1, 4 and 5 give the
-same path); 0, 2, 4, 6, 8 are five different paths of u-turn and of highway. The earlier demo
-tested on highway's last block, where the car cruises: x and y truth near 0.
+(slalom); the test scenario ``intersection`` is in none of it, excites every axis and STOPS: the
+car brakes to the stop line, waits and turns left across traffic. With drive seeds 0, 2, 4, 6, 8
+(the five repeats) the RMS of its truth about the mean is 1.14-1.19 (x), 1.15-1.28 (y) and
+0.051-0.058 (z) m/s^2, against a noise of ~0.0056 (floor_static), and the standstill estimator
+(the demo's online protocol, ``accelcal.calib.online``) finds 103, 110, 119, 110 and 61 standstill
+rows (0.6-1.2 s of rest) in the five test drives. Of the 22 scenarios only static, stop-and-go,
+cold-start, brake, accel-brake and intersection stand still; accel-brake is a training drive,
+brake and stop-and-go leave y unexcited (straight lines), static and cold-start move nothing or
+last 20 minutes. The earlier test scenario, u-turn, never stops (0 standstill rows in 5 of 5
+repeats): its online table equalled the offline one to 8.7e-18 m/s^2 (issue 37).
+Seeds are 2 apart because highway-env draws the same traffic for some neighbouring seeds (u-turn
+0 and 1, 4 and 5 give the same path); 0, 2, 4, 6, 8 are five different paths of highway.
 """
 from __future__ import annotations
 
@@ -30,7 +36,11 @@ AUTO_WORKERS = min(2, os.cpu_count() or 1)
 class DemoConfig:
     out: Path = Path("out/demo")
     train: tuple[str, ...] = ("highway", "slalom", "accel-brake")   # scenarios of the training mix
-    test: str = "u-turn"                                           # a scenario none of them is
+    #: the test drive of the protocols that use stops (offline, and online ``standstill``): a scenario
+    #: none of ``train`` is, which stands still in every repeat (module docstring). A test drive that
+    #: never stops, for a GNSS-aided online estimator, gets its own field beside this one (a later
+    #: issue; ``accelcal.evaluate.demo`` scores every protocol on its own test drive's section)
+    test: str = "intersection"
     sensor: str = "consumer"
     truth: str = "dynamic"
     duration: float | None = None      # length of every drive in s; None: each scenario's own
@@ -45,6 +55,14 @@ class DemoConfig:
     #: the online protocol beside the offline one (accelcal.calib.online): the same models, each test
     #: output corrected by a causal estimate of the new power-up's offset; "none" shows offline only
     online: str = "standstill"
+    #: the epoch cap of the first-order trainers (gd, adam) in the demo; None: their own (1000, 3000).
+    #: Measured on the default protocol (5 repeats, benchmarks/demo.py): uncapped they ran 6-362 (gd)
+    #: and 131-164 (adam) epochs, 10.5 s of the demo's ~20, for weights whose best validation epoch
+    #: was 0-21 (gd, 356 in one repeat, 2e-6 m/s^2 better) and 31-64 (adam: max_fail 100 runs 100
+    #: epochs past it). At 60 each keeps its best-validation weights of the uncapped run in 4 of 5
+    #: repeats; the demo says in how many repeats the cap stopped each, and whether it was still
+    #: improving there. An epoch cap, not a time cap: the numbers must not depend on the machine's load
+    first_order_epochs: int | None = 60
     #: processes that make the drives and fit the repeats side by side (accelcal.evaluate.pool, one BLAS
     #: thread each); 1: everything in this process, one after another (the reference the tests compare with);
     #: None: :data:`AUTO_WORKERS` when a drive has to be simulated, else 1 (a pool's start-up costs more than it
@@ -68,6 +86,10 @@ class DemoConfig:
         if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
                                          or self.workers < 1):
             raise BadInput(f"workers {self.workers!r} must be an integer >= 1", field="--workers")
+        if self.first_order_epochs is not None and (isinstance(self.first_order_epochs, bool) or not isinstance(
+                self.first_order_epochs, int) or self.first_order_epochs < 0):
+            raise BadInput(f"first-order epochs {self.first_order_epochs!r} must be an integer >= 0 or none",
+                           field="--first-order-epochs")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise BadInput(f"seed {self.seed!r} must be an integer >= 0", field="--seed")
         return self

@@ -21,6 +21,7 @@ nothing.
 """
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -32,8 +33,8 @@ from accelcal.evaluate.seeds import check_seeds, seeds_for  # noqa: F401 (seeds_
 from accelcal.evaluate.stats import fmt, summarize, win_rate
 
 #: Numeric row keys averaged over repeats (those a row lacks are skipped; rmse gets the full spread).
-MEAN_KEYS = ("rmse", "raw_rmse", "reduction_pct", "floor_static", "floor_filtered", "max_error", "iterations",
-             "seconds", "truth_rms", "noise_rms", "out_of_envelope_pct", "sigma_mean", "coverage_2sigma")
+MEAN_KEYS = ("rmse", "raw_rmse", "reduction_pct", "floor_static", "floor_filtered", "floor_blind", "max_error",
+             "iterations", "seconds", "truth_rms", "noise_rms", "out_of_envelope_pct", "sigma_mean", "coverage_2sigma")
 
 
 @dataclass
@@ -149,8 +150,8 @@ def repeat_table(rows: Sequence[dict], wins: dict, labels: Sequence | None = Non
     lines.insert(2, "rmse/fp: over the protocol's floor (floor_blind offline: what earlier power-ups allow; "
                     "floor_static with an online estimate); rmse/ff: over floor_filtered")
 
-    def g(v, w):
-        return f"{'-':>{w}}" if v is None else f"{v:>{w}.3g}"
+    def g(v, w):   # '-' where a row has no such number (None, NaN: no band, no coverage; issue 37)
+        return f"{'-':>{w}}" if v is None or not math.isfinite(v) else f"{v:>{w}.3g}"
 
     for r in rows:
         flag = "  UNEXCITED" if r.get("unexcited") else (f"  unexcited in {r['unexcited_n']}/{r['n']}"
