@@ -14,7 +14,8 @@ Keys: ``demo`` and ``baseline``, each ``wall_s`` and ``cpu_s`` (per run: the chi
 time), ``wall_median_s``, ``cpu_median_s``, ``lines`` (stdout + stderr lines of the last run: the demo's
 progress lines are on stderr) and ``stdout_lines``; ``wall_ratio`` and ``cpu_ratio`` (demo median over
 baseline median); from the demo's results.json: ``standstill_rows`` (per repeat),
-``largest_online_offline_change`` (m/s^2, over every trainer, axis and repeat), ``first_order_budget``;
+``largest_online_offline_change`` (m/s^2, over every trainer, axis and repeat), ``first_order_budget``,
+``took_s`` (the demo's own "took", imports left out: the last run's);
 ``loadavg`` (1, 5, 15 min, before and after); ``seconds``.
 
     python benchmarks/demo.py --json [--runs 3]
@@ -66,7 +67,7 @@ def _from_results(path: Path) -> dict:
     for on_rep, off_rep in zip(on.get("repeats") or [], res["repeats"]):
         off = {(r["trainer"], r["axis"]): r["rmse"] for r in off_rep["results"]}
         change = max([change] + [abs(r["rmse"] - off[r["trainer"], r["axis"]]) for r in on_rep["results"]])
-    return {"test_scenario": res["test_scenario"],
+    return {"test_scenario": res["test_scenario"], "took_s": res["timings"]["total_s"],
             "standstill_rows": [d.get("standstill_rows") for d in on.get("estimator") or []],
             "largest_online_offline_change": change,
             "first_order_budget": (res.get("summary") or {}).get("budget")}

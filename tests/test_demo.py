@@ -85,12 +85,18 @@ def test_demo_tests_on_unseen_independent_drives_of_one_unit(demo):
 def test_demo_config_seed_mapping_and_bad_input(tmp_path, capsys):
     assert DemoConfig(seed=3).seeds(2) == {"unit_seed": 3, "drive_seed": 7, "weights_seed": 7}
     for kw, field in (({"repeats": 0}, "--repeats"), ({"test": "highway"}, "--test"), ({"train": ()}, "--train"),
-                      ({"duration": -1.0}, "--duration"), ({"seed": -1}, "--seed"), ({"workers": 0}, "--workers")):
+                      ({"duration": -1.0}, "--duration"), ({"seed": -1}, "--seed"), ({"workers": 0}, "--workers"),
+                      ({"first_order_epochs": -1}, "--first-order-epochs")):
         with pytest.raises(BadInput) as e:
             DemoConfig(out=tmp_path / "x", **kw).validate()
         assert e.value.field == field
     rc = main(["demo", "--out", str(tmp_path / "never"), "--repeats", "0"])
     assert rc == 2 and "--repeats" in capsys.readouterr().err and not (tmp_path / "never").exists()
+    rc = main(["demo", "--out", str(tmp_path / "never"), "--first-order-epochs", "many"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--first-order-epochs" in err and "'many'" in err and not (tmp_path / "never").exists()
+    from accelcal.commands.demo import parse_epochs
+    assert parse_epochs("none") is None and parse_epochs("60") == 60
 
 
 def test_makefile_demo_runs_the_defaults():

@@ -8,11 +8,14 @@ from accelcal.evaluate.demo_config import DemoConfig
 HELP = "run the main job on defaults: train LM and baselines on a mix of drives, test on another, repeat"
 DESCRIPTION = (
     HELP + ". Each repeat r generates the training drives (--train scenarios) and one test drive of another "
-    "scenario (--test), all of one sensor unit (--seed) with drive seed SEED + 2r (each its own power cycle), "
-    "trains every trainer on the mix and scores it on the whole test drive; the table gives per trainer and "
-    "axis the mean +/- 95 % CI over the repeats, flags axes whose test truth varies less than the noise "
-    "(UNEXCITED) and the win rates of LM against the others. Writes drive.parquet (repeat 0's test drive), "
-    "results.json, comparison.png, recording.rrd (open with `rerun FILE`) and lm.model.npz into --out.")
+    "scenario (--test, by default intersection: it stops at the line, so the online estimator has rest to use), "
+    "all of one sensor unit (--seed) with drive seed SEED + 2r (each its own power cycle), trains every trainer on "
+    "the mix and scores it on the whole test drive, offline and under --online. It prints per protocol one short "
+    "table (per trainer and axis the test RMSE over the protocol's floor, mean +/- 95 % CI over the repeats, and "
+    "the +/- 2 sigma coverage) and its verdict lines (LM against each trainer by a sign test over the repeat-axis "
+    "pairs; what the online estimate bought), in at most 40 lines; --verbose adds the full tables. Writes "
+    "drive.parquet (repeat 0's test drive), results.json (every number), comparison.png, recording.rrd (open "
+    "with `rerun FILE`) and lm.model.npz into --out.")
 
 
 def add_arguments(p):

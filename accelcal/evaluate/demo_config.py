@@ -56,12 +56,16 @@ class DemoConfig:
     #: output corrected by a causal estimate of the new power-up's offset; "none" shows offline only
     online: str = "standstill"
     #: the epoch cap of the first-order trainers (gd, adam) in the demo; None: their own (1000, 3000).
-    #: Measured on the default protocol (5 repeats, benchmarks/demo.py): uncapped they ran 6-362 (gd)
-    #: and 131-164 (adam) epochs, 10.5 s of the demo's ~20, for weights whose best validation epoch
-    #: was 0-21 (gd, 356 in one repeat, 2e-6 m/s^2 better) and 31-64 (adam: max_fail 100 runs 100
-    #: epochs past it). At 60 each keeps its best-validation weights of the uncapped run in 4 of 5
-    #: repeats; the demo says in how many repeats the cap stopped each, and whether it was still
-    #: improving there. An epoch cap, not a time cap: the numbers must not depend on the machine's load
+    #: Measured on the default protocol (5 repeats, 2026-12-25): uncapped they ran 6-362 (gd) and 131-164
+    #: (adam: its max_fail 100 runs 100 epochs past its best) epochs, best validation epochs 0-21 and 356
+    #: (gd; the 356 one 2e-6 m/s^2 better than its epoch 60) and 31-64 (adam); 2.7 s of the warm demo's
+    #: ~11 s of CPU at load 3.3 on 2 cores (10.5 s of ~20 wall at load 7). At 60, 1.1 s: gd keeps its
+    #: uncapped weights in 4 of 5 repeats (its RMSEs move by <= 0.01 %), adam in 1 (<= 5.6 % on one
+    #: repeat and axis, <= 1.2 % in the means), the verdicts are those of the uncapped run (LM against
+    #: gd and adam: no difference, both protocols), and each capped fit takes at most 4-5x the CPU of
+    #: LM's whole fit (one Levenberg-Marquardt epoch, min_grad). The demo says in
+    #: how many repeats the cap stopped each and whether it was still improving there. An epoch cap, not
+    #: a time cap: the numbers must not depend on the machine's load
     first_order_epochs: int | None = 60
     #: processes that make the drives and fit the repeats side by side (accelcal.evaluate.pool, one BLAS
     #: thread each); 1: everything in this process, one after another (the reference the tests compare with);
