@@ -4,19 +4,26 @@ on a drive the calibrators have not seen, repeat, and report the spread.
 Each repeat generates, end to end (highway-env or a manoeuvre -> MuJoCo dynamic truth with
 suspension pitch and roll -> MEMS sensor -> wheel encoder), the drives of the training mix
 (:attr:`DemoConfig.train`, default highway + slalom + accel-brake) and one test drive of another
-scenario (:attr:`DemoConfig.test`, default u-turn), all of ONE sensor unit, each its own power
+scenario (:attr:`DemoConfig.test`, default intersection: it stops, so the online protocol has rest
+to use), all of ONE sensor unit, each its own power
 cycle (:meth:`DemoConfig.seeds`: repeat r uses drive seed ``seed + 2 r``); trains Levenberg-Marquardt
 and every baseline on the mix (chronological train/validation blocks, 85/15 per drive) and scores
 them on the whole test drive against the band-limited truth, with both floors beside them
 (:mod:`accelcal.evaluate.oracle`). :func:`accelcal.evaluate.repeat.aggregate` gives per trainer
 and axis the mean +/- 95 % CI over the repeats, the ``unexcited`` flags and the win rates of LM
-against every other trainer. The output folder receives:
+against every other trainer; :func:`accelcal.calib.online.rescore` the same under the online
+protocol (:attr:`DemoConfig.online`), and :mod:`accelcal.evaluate.demo_summary` the short tables and
+verdicts the CLI prints (``results.json`` key ``summary``). gd and adam run at most
+:attr:`DemoConfig.first_order_epochs` epochs (:func:`first_order_budget` says what the cap did). The
+output folder receives:
 
 =====================  =====================================================
 ``drive.parquet``      the test drive of repeat 0 (documented schema, readable by pandas)
-``results.json``       summary rows, per-repeat rows, win rates, drives and seeds, timings
-``comparison.png``     repeat 0's calibrated outputs vs truth on the test drive, RMSE
-                       per trainer and axis with its CI, LM progress
+``results.json``       summary rows, per-repeat rows, win rates, drives and seeds, timings, both
+                       protocols, the short form (``summary``)
+``comparison.png``     first the RMSE per trainer and axis with its CI and its protocol's floor,
+                       offline and online on one scale; then repeat 0's calibrated outputs vs
+                       truth on the test drive and the networks' training curves
 ``recording.rrd``      the test drive of repeat 0, its calibrated outputs and training, in Rerun
 ``lm.model.npz``       repeat 0's trained LM calibrator (``accelcal apply`` takes it)
 =====================  =====================================================
