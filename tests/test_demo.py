@@ -95,6 +95,9 @@ def test_demo_config_seed_mapping_and_bad_input(tmp_path, capsys):
     rc = main(["demo", "--out", str(tmp_path / "never"), "--first-order-epochs", "many"])
     err = capsys.readouterr().err
     assert rc == 2 and "--first-order-epochs" in err and "'many'" in err and not (tmp_path / "never").exists()
+    rc = main(["demo", "--out", str(tmp_path / "never"), "--trainers", "lm,fir", "--first-order-epochs", "10"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--first-order-epochs" in err and "would do nothing" in err
     from accelcal.commands.demo import parse_epochs
     assert parse_epochs("none") is None and parse_epochs("60") == 60
 

@@ -44,8 +44,7 @@ def add_arguments(p):
                    help=f"the online protocol shown beside the offline one: the same models, each test output "
                         f"corrected by a causal estimate of the new power-up's offset (default {d.online}; "
                         "none: offline only; see `accelcal calibrate --help`)")
-    p.add_argument("--first-order-epochs", metavar="N|none",
-                   default="none" if d.first_order_epochs is None else str(d.first_order_epochs),
+    p.add_argument("--first-order-epochs", metavar="N|none", default=None,
                    help=f"epoch cap of gd and adam (default {d.first_order_epochs}; none: their own, 1000 and 3000); "
                         "the output says in how many repeats it stopped them and whether they were still improving")
     p.add_argument("--verbose", action="store_true",
@@ -92,6 +91,21 @@ def parse_epochs(text: str) -> int | None:
     return n
 
 
+def first_order_epochs(args, default):
+    """``--first-order-epochs`` as given (refused, naming the flag, where no chosen trainer has epochs to
+    cap: the README's rule for flags that would do nothing), else the demo's default."""
+    from accelcal.calib.registry import parse_trainers
+    from accelcal.core.errors import BadInput
+
+    if args.first_order_epochs is None:
+        return default
+    n = parse_epochs(args.first_order_epochs)
+    if not {"gd", "adam"} & set(parse_trainers(args.trainers)):
+        raise BadInput(f"{args.first_order_epochs!r} would do nothing: neither gd nor adam is in --trainers "
+                       f"{args.trainers!r}", field="--first-order-epochs")
+    return n
+
+
 def run(args):
     # torch, the simulator and rerun (seconds): imported here, not for `accelcal --help`
     from accelcal.evaluate.demo import finish_demo, run_demo
@@ -107,7 +121,7 @@ def run(args):
                      seed=args.seed, repeats=args.repeats, reference=args.reference, timing=args.timing,
                      axes=args.axes, trainers=args.trainers, features=args.features,
                      hidden=parse_hidden(args.hidden), online=args.online, workers=args.workers,
-                     first_order_epochs=parse_epochs(args.first_order_epochs))
+                     first_order_epochs=first_order_epochs(args, DemoConfig().first_order_epochs))
     demo = run_demo(cfg)
     # the demo's recording shows its test drive, which no model trained on: all of it is test
     save_drive_recording(demo.drive, demo.recording, models=demo.report.models,
