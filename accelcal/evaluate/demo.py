@@ -4,19 +4,26 @@ on a drive the calibrators have not seen, repeat, and report the spread.
 Each repeat generates, end to end (highway-env or a manoeuvre -> MuJoCo dynamic truth with
 suspension pitch and roll -> MEMS sensor -> wheel encoder), the drives of the training mix
 (:attr:`DemoConfig.train`, default highway + slalom + accel-brake) and one test drive of another
-scenario (:attr:`DemoConfig.test`, default u-turn), all of ONE sensor unit, each its own power
+scenario (:attr:`DemoConfig.test`, default intersection: it stops, so the online protocol has rest
+to use), all of ONE sensor unit, each its own power
 cycle (:meth:`DemoConfig.seeds`: repeat r uses drive seed ``seed + 2 r``); trains Levenberg-Marquardt
 and every baseline on the mix (chronological train/validation blocks, 85/15 per drive) and scores
 them on the whole test drive against the band-limited truth, with both floors beside them
 (:mod:`accelcal.evaluate.oracle`). :func:`accelcal.evaluate.repeat.aggregate` gives per trainer
 and axis the mean +/- 95 % CI over the repeats, the ``unexcited`` flags and the win rates of LM
-against every other trainer. The output folder receives:
+against every other trainer; :func:`accelcal.calib.online.rescore` the same under the online
+protocol (:attr:`DemoConfig.online`), and :mod:`accelcal.evaluate.demo_summary` the short tables and
+verdicts the CLI prints (``results.json`` key ``summary``). gd and adam run at most
+:attr:`DemoConfig.first_order_epochs` epochs (:func:`first_order_budget` says what the cap did). The
+output folder receives:
 
 =====================  =====================================================
 ``drive.parquet``      the test drive of repeat 0 (documented schema, readable by pandas)
-``results.json``       summary rows, per-repeat rows, win rates, drives and seeds, timings
-``comparison.png``     repeat 0's calibrated outputs vs truth on the test drive, RMSE
-                       per trainer and axis with its CI, LM progress
+``results.json``       summary rows, per-repeat rows, win rates, drives and seeds, timings, both
+                       protocols, the short form (``summary``)
+``comparison.png``     first the RMSE per trainer and axis with its CI and its protocol's floor,
+                       offline and online on one scale; then repeat 0's calibrated outputs vs
+                       truth on the test drive and the networks' training curves
 ``recording.rrd``      the test drive of repeat 0, its calibrated outputs and training, in Rerun
 ``lm.model.npz``       repeat 0's trained LM calibrator (``accelcal apply`` takes it)
 =====================  =====================================================
@@ -35,7 +42,8 @@ from pathlib import Path
 from accelcal.calib.api import calibrate
 from accelcal.calib.online import rescore
 from accelcal.calib.signals import STANDARD_GRAVITY
-from accelcal.calib.report import CalibrationReport
+from accelcal.calib.registry import parse_trainers
+from accelcal.calib.report import CalibrationReport, protocol_floor
 from accelcal.calib.plots import plot_report
 from accelcal.core.atomic import write_json
 from accelcal.core.cache import Cache
@@ -43,6 +51,7 @@ from accelcal.core.drive import Drive
 from accelcal.core.progress import log
 from accelcal.evaluate.datasheet import check_features, turn_on_sigma
 from accelcal.evaluate.demo_config import AUTO_WORKERS, DemoConfig
+from accelcal.evaluate.demo_summary import summarize_demo
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.evaluate.pool import WorkerPool
 from accelcal.evaluate.repeat import RepeatReport, aggregate
@@ -59,6 +68,7 @@ class DemoRun:
     summary: RepeatReport          # every repeat, aggregated
     online: RepeatReport | None    # the same under cfg.online (None when "none")
     online_drives: list            # per repeat, what the estimator did on the test drive
+    budget: dict                   # what the first-order trainers' epoch cap did (first_order_budget)
     drive_path: Path
     plot_path: Path
     model_path: Path | None
@@ -73,10 +83,39 @@ def _drive(cfg: DemoConfig, scenario: str, seeds: dict, cache: Cache) -> Drive:
                           seed=seeds["drive_seed"], unit_seed=seeds["unit_seed"], cache=cache)
 
 
+#: the trainers :attr:`DemoConfig.first_order_epochs` caps
+FIRST_ORDER = ("gd", "adam")
+
+
+def first_order_options(cfg: DemoConfig) -> dict:
+    """``calibrate``'s ``options`` for the chosen first-order trainers: their epoch cap (none without one)."""
+    if cfg.first_order_epochs is None:
+        return {}
+    return {t: {"epochs": int(cfg.first_order_epochs)} for t in parse_trainers(cfg.trainers) if t in FIRST_ORDER}
+
+
 def _calibrate(cfg: DemoConfig, train: list, test: Drive, seeds: dict, turn_on) -> CalibrationReport:
     return calibrate(train, trainers=cfg.trainers, reference=cfg.reference, axes=cfg.axes,
-                     features=cfg.features, hidden=cfg.hidden, test=[test],
+                     features=cfg.features, hidden=cfg.hidden, test=[test], options=first_order_options(cfg) or None,
                      seed=seeds["weights_seed"], floor=oracle_floor, timing=cfg.timing, turn_on_sigma=turn_on)
+
+
+def first_order_budget(cfg: DemoConfig, reports) -> dict:
+    """What the epoch cap did, per capped trainer over the repeats: ``n``, ``capped`` (repeats it
+    stopped), ``improving`` (of those, the repeats whose best validation epoch was the last: still
+    improving at the cap), ``best_min``/``best_max`` (best validation epochs), ``epochs`` (run, per repeat)."""
+    out: dict = {"epochs": cfg.first_order_epochs, "trainers": {}}
+    for t in FIRST_ORDER:
+        ms = [rep.models[t] for rep in reports if t in rep.models]
+        if not ms:
+            continue
+        capped = [m.stop_reason == "epochs" for m in ms]
+        best = [int(m.best_iteration) for m in ms]
+        out["trainers"][t] = {"n": len(ms), "capped": sum(capped),
+                              "improving": sum(c and b == int(m.iterations) for c, b, m in zip(capped, best, ms)),
+                              "best_min": min(best), "best_max": max(best), "best": best,
+                              "epochs_run": [int(m.iterations) for m in ms]}
+    return out
 
 
 def _drive_task(task) -> Drive:
@@ -200,9 +239,10 @@ def run_demo(cfg: DemoConfig) -> DemoRun:
     report = reports[0]
     drive_path = first_test.save(cfg.out / "drive.parquet")
     model_path = report.models["lm"].save(cfg.out / "lm.model.npz") if "lm" in report.models else None
-    plot_report(report, cfg.out / "comparison.png", summary_rows=summary.rows)
+    plot_report(report, cfg.out / "comparison.png", summary_rows=summary.rows,
+                online_rows=None if online is None else online.rows, online_method=cfg.online, floor_of=protocol_floor)
     return DemoRun(cfg=cfg, drive=first_test, report=report, summary=summary, online=online,
-                   online_drives=online_drives, drive_path=drive_path,
+                   online_drives=online_drives, budget=first_order_budget(cfg, reports), drive_path=drive_path,
                    plot_path=cfg.out / "comparison.png", model_path=model_path, recording=cfg.out / "recording.rrd",
                    timings=timings, started=t0, outputs_started=t2)
 
@@ -230,8 +270,9 @@ def finish_demo(run: DemoRun) -> dict:
            "hidden": list(cfg.hidden), "axes": cfg.axes, "reference": cfg.reference,
            "first_repeat": {"info": run.report.info, "features": run.report.feature_spec,
                             "table": run.report.table()},
-           "timings": timings, "table": run.summary.table(),
+           "timings": timings, "table": run.summary.table(), "first_order_epochs": cfg.first_order_epochs,
            "online": None if run.online is None else {"method": cfg.online, **run.online.to_dict(),
                                                       "estimator": run.online_drives, "table": run.online.table()}}
+    out["summary"] = summarize_demo(out, run.budget)
     write_json(cfg.out / "results.json", out)
     return out
