@@ -84,8 +84,9 @@ def report_figure(report, *, max_points: int = 4000, summary_rows=None, online_r
     if summary_rows and online_rows:
         summaries.append((online_rows, online_method or "online"))
     heights = [2.0] * len(summaries) + [2.0, 1.3] * len(axes) + ([1.8] if nets else [])
-    fig, ax = plt.subplots(len(heights), 1, figsize=(11, 1.45 * sum(heights) + 0.6), squeeze=False,
-                           gridspec_kw={"height_ratios": heights}, layout="constrained")
+    fig, ax = plt.subplots(len(heights), 1, figsize=(FIG_WIDTH_IN, 1.45 * sum(heights) + 0.6), squeeze=False,
+                           gridspec_kw={"height_ratios": heights})
+    _fixed_margins(fig, len(heights))
     ax = ax[:, 0]
     for h, (rows, method) in zip(ax, summaries):
         _summary_panel(h, rows, axes, colour, method=method, floor_of=floor_of)
@@ -148,8 +149,25 @@ def report_figure(report, *, max_points: int = 4000, summary_rows=None, online_r
     for a in fig.axes:
         _plain_log_labels(a)
     fig.suptitle(f"calibration, reference {report.reference}, features {report.feature_spec.get('name')}, "
-                 f"scored against {report.info.get('scored_against')}")
+                 f"scored against {report.info.get('scored_against')}", y=1.0 - 0.12 / fig.get_size_inches()[1],
+                 va="top")
     return fig
+
+
+#: inches: the figure's width, the y labels' margin, the legends' column beside the panels (the widest
+#: legend line, "floor_filtered 0.00511 (true parameters)" at 8 pt, is 2.4 in), the suptitle's margin
+#: above, the x labels' below, and the gap between panels that holds a panel's x ticks and the next title
+FIG_WIDTH_IN, LEFT_IN, LEGEND_IN, TOP_IN, BOTTOM_IN, GAP_IN = 11.0, 0.85, 2.75, 0.55, 0.5, 0.72
+
+
+def _fixed_margins(fig, panels: int) -> None:
+    """Margins fixed in inches, in place of constrained layout, which measured every text twice per
+    draw: 0.7-1.0 s of the demo's 1.5-1.8 s figure (2026-12-25), a tenth of the warm demo (issue 37)."""
+    w, h = fig.get_size_inches()
+    inner = h - TOP_IN - BOTTOM_IN
+    mean_panel = (inner - GAP_IN * (panels - 1)) / panels
+    fig.subplots_adjust(left=LEFT_IN / w, right=1.0 - LEGEND_IN / w, top=1.0 - TOP_IN / h, bottom=BOTTOM_IN / h,
+                        hspace=GAP_IN / mean_panel)
 
 
 def _plain_log_labels(ax) -> None:
@@ -159,10 +177,16 @@ def _plain_log_labels(ax) -> None:
     mathtext label is parsed and laid out at each draw."""
     import matplotlib.ticker as mt
 
+    class Plain(mt.LogFormatter):
+        # LogFormatter picks which ticks to label, but prints one significant digit: on an axis spanning
+        # less than a decade (a training curve from 0.0300 to 0.0330) every label read "3e-02"
+        def __call__(self, x, pos=None):
+            return f"{x:.3g}" if super().__call__(x, pos) else ""
+
     for axis, scale in ((ax.xaxis, ax.get_xscale()), (ax.yaxis, ax.get_yscale())):
         if scale == "log":
-            axis.set_major_formatter(mt.LogFormatter(base=10.0))
-            axis.set_minor_formatter(mt.LogFormatter(base=10.0, labelOnlyBase=False))
+            axis.set_major_formatter(Plain(base=10.0))
+            axis.set_minor_formatter(Plain(base=10.0, labelOnlyBase=False))
 
 
 def _row_value(report, trainer, axis, key):

@@ -101,8 +101,34 @@ def test_cal_png_has_an_error_panel_per_axis_with_one_line_per_trainer_and_legen
         for ax in fig.axes[:2 * len(report.axes)]:
             assert_no_colour_twice(ax)
         assert_legends_off_the_data(fig)
+        assert_texts_apart_and_log_labels_distinct(fig)
     finally:
         plt.close(fig)
+
+
+def assert_texts_apart_and_log_labels_distinct(fig):
+    """The figure's fixed margins (calib/plots.py) leave every title, axis label and tick label at least 4 px
+    clear of every other axes' and of the suptitle; a log axis never prints two ticks alike (one significant digit
+    read "3e-02" on each tick of a training curve spanning 0.028-0.034)."""
+    r = _drawn(fig)
+    texts = []
+    for i, a in enumerate(fig.axes):
+        (x0, x1), (y0, y1) = sorted(a.get_xlim()), sorted(a.get_ylim())
+        own = [a.title, a._left_title, a._right_title, a.xaxis.label, a.yaxis.label,   # tick labels: those in view
+               *[t for t in a.get_xticklabels() if x0 <= t.get_position()[0] <= x1],
+               *[t for t in a.get_yticklabels() if y0 <= t.get_position()[1] <= y1]]
+        texts += [(i, t.get_window_extent(r).padded(2)) for t in own if t.get_visible() and t.get_text()]
+        for axis, scale in ((a.xaxis, a.get_xscale()), (a.yaxis, a.get_yscale())):
+            if scale == "log":
+                lo, hi = sorted(axis.get_view_interval())
+                shown = [t.get_text() for t in axis.get_ticklabels(which="both")
+                         if t.get_text() and lo <= t.get_position()[axis is a.yaxis] <= hi]
+                assert len(shown) == len(set(shown)), f"{a.get_title()!r}: tick labels alike {shown}"
+    if fig._suptitle is not None:
+        texts.append((-1, fig._suptitle.get_window_extent(r).padded(2)))
+    for k, (i, box) in enumerate(texts):
+        for j, other in texts[k + 1:]:
+            assert i == j or not box.overlaps(other), f"a text of panel {i} overlaps one of panel {j}"
 
 
 def _stats(n_sim, n_rec):
@@ -253,5 +279,24 @@ def test_the_demos_summary_panel_gives_each_axis_a_colour_no_trainer_has(report)
                            for ln in a.lines if ln.get_label() in ("lm", "fir", "linear")}
         assert len(bar_colours) == len(report.axes) and not bar_colours & trainer_colours
         assert_legends_off_the_data(fig)
+    finally:
+        plt.close(fig)
+
+
+def test_a_log_axis_narrower_than_a_decade_prints_distinct_labels():
+    """A training curve from 0.028 to 0.034 m/s^2 (seen on `calibrate --axes x --features paper`): with one
+    significant digit every label read "3e-02"."""
+    from accelcal.calib.plots import _plain_log_labels
+
+    fig, ax = plt.subplots()
+    try:
+        ax.plot([1, 2, 3], [0.034, 0.031, 0.028])
+        ax.set_yscale("log")
+        _plain_log_labels(ax)
+        assert_texts_apart_and_log_labels_distinct(fig)
+        lo, hi = ax.get_ylim()
+        shown = [float(t.get_text()) for t in ax.yaxis.get_ticklabels(which="both")
+                 if t.get_text() and lo <= t.get_position()[1] <= hi]
+        assert len(shown) >= 3 and all(lo <= v <= hi for v in shown), shown     # labelled, and by their value
     finally:
         plt.close(fig)

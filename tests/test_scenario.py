@@ -236,3 +236,33 @@ def test_class_attributes_do_not_leak_between_scenarios():
     assert (IDMVehicle.DISTANCE_WANTED, IDMVehicle.COMFORT_ACC_MAX) == (dist, acc)
     after = reference_path("highway", seed=1, duration=1.5)
     assert before.x.tobytes() == after.x.tobytes() and before.y.tobytes() == after.y.tobytes()
+
+
+def test_env_registry_is_highway_envs_own_and_a_warm_check_never_imports_it(tmp_path, monkeypatch):
+    """The registry scenario files are checked against (ids, default configs) equals what highway-env
+    gives, through the cache's JSON; the version a cached path is keyed by is highway-env's own; and
+    with the registry in the cache folder a fresh process checks a highway-env scenario file without
+    importing highway-env (the warm demo's 0.9 s, issue 37)."""
+    import os
+    import subprocess
+    import sys
+
+    import highway_env
+
+    from accelcal.sim.path import highway_adapter as ha
+
+    env = {**os.environ, "ACCELCAL_CACHE": str(tmp_path / "cache")}
+    code = ("import sys, json; from accelcal.sim.path.highway_adapter import env_registry; "
+            "from accelcal.sim.path.scenario import load_scenario; s = load_scenario('intersection'); "
+            "print(json.dumps({'env_id': s.env_id, 'imported': 'highway_env' in sys.modules, "
+            "'n': len(env_registry())}))")
+    runs = [json.loads(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                      check=True).stdout) for _ in range(2)]
+    assert runs[0]["imported"] and not runs[1]["imported"], runs     # built cold, read warm
+    assert runs[1]["env_id"] == "intersection-v0" and runs[1]["n"] == runs[0]["n"]
+    monkeypatch.setenv("ACCELCAL_CACHE", env["ACCELCAL_CACHE"])
+    reg = ha.env_registry()
+    assert sorted(reg) == ha.highway_env_ids() and len(reg) >= 9
+    for e in ha.highway_env_ids():
+        assert reg[e] == ha.default_config(e), e
+    assert ha.highway_env_version() == highway_env.__version__

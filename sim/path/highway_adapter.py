@@ -1,8 +1,9 @@
 """Everything that reaches into highway-env: its registry, configs, class attributes and road loop.
 
 * :func:`default_config`, :func:`highway_env_ids`, :data:`VEHICLE_COUNT_KEYS`: what an
-  environment accepts, read without building one (:mod:`accelcal.sim.path.scenario_spec` checks
-  scenario files against it);
+  environment accepts, read without building one; :func:`env_registry`: both for every env, read
+  from the cache folder once highway-env's installed version has been read (what
+  :mod:`accelcal.sim.path.scenario_spec` checks scenario files against);
 * :func:`make_env`: the environment of a scenario, one frame per simulation step
   (``simulation_frequency == policy_frequency == rate_hz``), an empty
   ``AttributesObservation`` (nothing computed) and nothing rendered;
@@ -11,7 +12,10 @@
 * :func:`road_lanes`: the lane polylines, in the world frame of :mod:`accelcal.sim.path.traffic`.
 
 highway-env and gymnasium are imported inside the functions: the import costs 0.9 s of CPU and
-only highway-env scenarios need it (the canonical manoeuvres never load it).
+only highway-env scenarios need it (the canonical manoeuvres never load it). Checking a scenario
+file does not need the import once the registry of that highway-env version is in the cache
+folder (:func:`env_registry`): a warm ``make demo`` checks 84 scenario files and simulates none,
+and the import was a tenth of its wall time (issue 37).
 """
 from __future__ import annotations
 
@@ -37,6 +41,24 @@ def default_config(env_id: str) -> dict:
     return cls.default_config()
 
 
+def env_registry() -> dict[str, dict]:
+    """``{env id: default config}`` for every id of :func:`highway_env_ids`, as highway-env gives them.
+
+    Kept in the cache folder (:mod:`accelcal.core.cache`, kind ``highway-env-registry``) under the
+    installed highway-env version (read from its package metadata, without importing it) and this
+    module's source, so a warm run never imports highway-env to check a scenario file; a new
+    highway-env version or an edit here builds it again. The configs are JSON (a test checks the
+    round trip equals :func:`default_config` for every id).
+    """
+    from accelcal.core.cache import Cache, code_fingerprint
+
+    def build():
+        return {}, {"envs": {e: default_config(e) for e in highway_env_ids()}}
+
+    key = {"highway_env": highway_env_version(), "code": code_fingerprint(__name__)}
+    return Cache().get_or_build("highway-env-registry", key, build)[1]["envs"]
+
+
 def highway_env_ids() -> list[str]:
     """Environment ids registered by highway-env (single-agent ones)."""
     import gymnasium as gym  # lazy: see the module docstring
@@ -48,9 +70,11 @@ def highway_env_ids() -> list[str]:
 
 
 def highway_env_version() -> str:
-    import highway_env  # lazy: see the module docstring
+    """The installed highway-env's version, from its package metadata: the string its ``__version__``
+    holds (a test checks), read without the import (a warm run looks up cached paths by it)."""
+    from importlib.metadata import version
 
-    return highway_env.__version__
+    return version("highway-env")
 
 
 def make_env(spec, seed: int):

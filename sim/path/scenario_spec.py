@@ -60,7 +60,7 @@ from typing import Any
 from accelcal.core.errors import BadInput, did_you_mean
 from accelcal.sim.path import manoeuvres
 from accelcal.sim.path.ego import DEFAULT_STYLE, STYLES
-from accelcal.sim.path.highway_adapter import VEHICLE_COUNT_KEYS, default_config, highway_env_ids
+from accelcal.sim.path.highway_adapter import VEHICLE_COUNT_KEYS, env_registry
 from accelcal.sim.path.road import ISO8608, RoadSpec
 
 POLICIES = ("idm", "script", "continuous")
@@ -259,14 +259,15 @@ def parse_scenario(data: dict, *, name: str, source: str, fingerprint: str = "")
 
     if "params" in data:
         c.fail("params", "only applies to canonical manoeuvres (this file sets 'env_id')")
-    known = highway_env_ids()
+    registry = env_registry()
+    known = sorted(registry)
     if env_id not in known:
         c.fail("env_id", f"highway-env has no environment {env_id!r} (known: {', '.join(known)})")
     if "rate_hz" in data:
         kw["rate_hz"] = c.integer("rate_hz", data["rate_hz"], lo=15)
     if "smoothing_s" in data:
         kw["smoothing_s"] = c.number("smoothing_s", data["smoothing_s"], positive=True)
-    defaults = default_config(env_id)
+    defaults = registry[env_id]
 
     tr = c.table("traffic", data.get("traffic", {}))
     c.unknown(tr, _TRAFFIC, "traffic.")
