@@ -134,6 +134,11 @@ class CalibrationReport:
             lines.append("BEATS-FLOOR: below floor_fi, which the unit's true parameters and the best linear filter "
                          "reach: the calibrator learned the drive's signal (its few acceleration levels), not the "
                          "sensor; test on a drive that excites more")
+        linear = sorted({r["trainer"] for r in self.rows if r.get("model_kept") == "linear part"})
+        if linear:
+            lines.append(f"LINEAR-PART ({', '.join(linear)}): the residual network did not beat its own linear part "
+                         "on the validation rows (calib/linear_part.py), so the model is that linear part (the fir closed form on "
+                         "the same inputs): its rows are fir's, not a second method's")
         if any(r.get("raw_beats_floor_blind") for r in self.rows):
             lines.append("RAW<BLIND: the raw output beats floor_bl there: the unit's fixed offset is smaller than "
                          "its turn-on change, and no calibration from the training power-ups can beat raw")
@@ -161,6 +166,7 @@ class CalibrationReport:
                          f"{g(r.get('sigma_mean'), 8)} {f(r.get('coverage_2sigma'), 6, 3)}  "
                          f"{r.get('stop_reason') or ''}{'  UNEXCITED' if r.get('unexcited') else ''}"
                          f"{'  OFFSET-ONLY' if r.get('train_unexcited') else ''}"
+                         f"{'  LINEAR-PART' if r.get('model_kept') == 'linear part' else ''}"
                          f"{'  RAW<BLIND' if r.get('raw_beats_floor_blind') else ''}"
                          f"{'  BEATS-FLOOR' if r.get('beats_floor') else ''}")
         return "\n".join(lines)

@@ -58,10 +58,17 @@ def test_lm_is_its_linear_part_where_nothing_is_nonlinear_and_the_network_where_
     np.testing.assert_array_equal(lm.params, fir.params)
     for a in "xyz":
         assert flat.row("lm", a)["rmse"] == flat.row("fir", a)["rmse"]
+        assert flat.row("lm", a)["model_kept"] == "linear part" and flat.row("fir", a)["model_kept"] is None
+    # the table says the LM row is fir's closed form, in the row and in the note under it
+    table = flat.table().splitlines()
+    assert all("LINEAR-PART" in ln for ln in table if ln.startswith("lm "))
+    assert not any("LINEAR-PART" in ln for ln in table if ln.startswith("fir "))
+    assert any(ln.startswith("LINEAR-PART (lm)") for ln in table)
     curved = calibrate([synthetic_drive(3000, seed=1)], test=[synthetic_drive(3000, seed=2)], **kw)
     lm = curved.models["lm"]
     assert lm.info["linear_part"]["chosen"] == "network" and len(lm.sizes) == 3
     assert curved.row("lm", "x")["rmse"] < curved.row("fir", "x")["rmse"]
+    assert curved.row("lm", "x")["model_kept"] == "network" and "LINEAR-PART" not in curved.table()
 
 
 def test_the_plain_command_calibrates_every_axis_from_the_three_raw_axes():
@@ -83,3 +90,17 @@ def test_the_error_inside_and_outside_the_envelope_recombine_to_the_rmse():
         assert both == pytest.approx(r["rmse"] ** 2, rel=1e-9)
         lin = rep.row("linear", a)           # an affine map has no envelope: no split
         assert lin["rmse_in_envelope"] is None and lin["rmse_out_of_envelope"] is None
+
+
+def test_the_demo_says_in_how_many_repeats_a_network_was_its_linear_part():
+    from accelcal.evaluate.demo_summary import _stop
+
+    row = {"stop_reasons": {"min_grad": 5}, "iterations": 1.0, "n": 5, "linear_part_n": 4}
+    assert _stop(row) == "min_grad 5x, mean 1 epoch; linear part 4/5"
+    assert _stop({**row, "linear_part_n": 0}) == "min_grad 5x, mean 1 epoch"
+    from accelcal.evaluate.repeat import _summary_row
+
+    base = {"trainer": "lm", "axis": "x", "rmse": 0.1, "stop_reason": "min_grad"}
+    kept = ["linear part", "network", "linear part", None]
+    row = _summary_row([{**base, "model_kept": k} for k in kept])
+    assert row["linear_part_n"] == 2 and _stop(row).endswith("; linear part 2/4")

@@ -72,7 +72,10 @@ def _stop(row: dict) -> str:
         return next(iter(reasons), "")
     it = row.get("iterations")
     text = ", ".join(f"{k} {v}x" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]))
-    return f"{text}, mean {it:.3g} epoch{'' if it == 1 else 's'}" if it is not None else text
+    text = f"{text}, mean {it:.3g} epoch{'' if it == 1 else 's'}" if it is not None else text
+    # a network replaced by its linear part (calib/linear_part.py) is fir's closed form: a tie with fir by design
+    kept = row.get("linear_part_n")
+    return f"{text}; linear part {kept}/{row.get('n')}" if kept else text
 
 
 def _range(vals) -> str:

@@ -107,6 +107,8 @@ def _summary_row(rows: Sequence[dict]) -> dict:
     stops = Counter(r.get("stop_reason") for r in rows)
     out["stop_reason"] = stops.most_common(1)[0][0]
     out["stop_reasons"] = {str(k): v for k, v in stops.items()}
+    # in how many repeats the network was replaced by its linear part (calib/linear_part.py)
+    out["linear_part_n"] = sum(r.get("model_kept") == "linear part" for r in rows)
     flags = [r.get("unexcited") for r in rows]
     out["unexcited_n"] = sum(bool(f) for f in flags)
     out["unexcited"] = None if all(f is None for f in flags) else all(bool(f) for f in flags)

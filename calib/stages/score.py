@@ -42,8 +42,12 @@ def score(name: str, model: CalibrationModel, pred: np.ndarray, std: np.ndarray 
              "sigma_mean": None if std is None else finite(std[:, k].mean()),
              "coverage_2sigma": None if cover is None else finite(cover[k])} for k, a in enumerate(axes)]
     split = envelope_split(te["E"], pred, None if env is None else env["rows"])
+    # a residual network replaced by its own linear part (calib/linear_part.py): its row is that closed form's,
+    # and the table says so (an LM row equal to fir's to every digit read as a tie of two methods)
+    kept = (model.info.get("linear_part") or {}).get("chosen")
     for k, r in enumerate(rows):
         r["online"] = method_for(model, prep)
+        r["model_kept"] = kept
         r["rmse_in_envelope"], r["rmse_out_of_envelope"] = split[0][k], split[1][k]
     return rows
 

@@ -22,8 +22,11 @@ from __future__ import annotations
 import contextlib
 import math
 import warnings
+from importlib.metadata import version
 
 import numpy as np
+
+from accelcal.core.cache import Cache, code_fingerprint
 
 #: Config keys that hold the number of other vehicles, by env (the first one present is used).
 VEHICLE_COUNT_KEYS = ("vehicles_count", "other_vehicles", "initial_vehicle_count")
@@ -50,8 +53,6 @@ def env_registry() -> dict[str, dict]:
     highway-env version or an edit here builds it again. The configs are JSON (a test checks the
     round trip equals :func:`default_config` for every id).
     """
-    from accelcal.core.cache import Cache, code_fingerprint
-
     def build():
         return {}, {"envs": {e: default_config(e) for e in highway_env_ids()}}
 
@@ -72,8 +73,6 @@ def highway_env_ids() -> list[str]:
 def highway_env_version() -> str:
     """The installed highway-env's version, from its package metadata: the string its ``__version__``
     holds (a test checks), read without the import (a warm run looks up cached paths by it)."""
-    from importlib.metadata import version
-
     return version("highway-env")
 
 
