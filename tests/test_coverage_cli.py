@@ -32,13 +32,18 @@ def test_plain_calibrate_band_covers_the_next_drive_pooled(tmp_path, capsys):
         for r in res["results"]:
             if r["unexcited"]:
                 continue
-            assert r["coverage_2sigma"] is not None
+            # an axis the training drive never moved gets its offset alone and no band (OFFSET-ONLY, '-' in the
+            # table); the plain command calibrates all three axes since issue 37, and only such an axis lacks one
+            assert (r["coverage_2sigma"] is None) == bool(r.get("train_unexcited")), r
+            if r["coverage_2sigma"] is None:
+                continue
             per_row.append((sc, r["axis"], r["coverage_2sigma"], r["sigma_mean"] / r["rmse"]))
             inside += r["coverage_2sigma"] * n
             rows += n
     pooled = inside / rows
-    # the band covers (measured 0.99, 1.00, 0.98 per row: pooled 0.982, just over the issue's 0.98 on three
-    # draws; 0.92 pooled over the 15 rows of benchmarks/online.py) and is no vacuous one: sigma within
-    # 3x the RMSE it has to cover on every row
+    # the band covers and is no vacuous one: sigma within 3x the RMSE it has to cover on every row. Measured
+    # with the plain command's defaults of issue 37 (xyz, 2026-12-25): 4 banded rows (highway x, z; merge x;
+    # stop-and-go x; the other y/z rows OFFSET-ONLY), coverage 0.970, 1.000, 1.000, 0.983, pooled 0.985;
+    # sigma / RMSE 0.92, 1.65, 1.59, 0.83. (Under paper/x: 0.99, 1.00, 0.98, pooled 0.982.)
     assert pooled >= 0.90, (pooled, per_row)
     assert all(ratio < 3.0 for *_, ratio in per_row), per_row
