@@ -14,7 +14,8 @@ accelcal.core.layers`` prints the rooms and arrows as measured, numbered as here
    the simulator, so it works on a user's recording;
 2. :mod:`accelcal.evaluate` (oracle floors, the paper's Table 1, the demo, stress sweeps) and
    :mod:`accelcal.viewer` (the Rerun view: it receives data, it never simulates or trains) side
-   by side;
+   by side; :mod:`accelcal.real` (real drives: stream import and alignment, the fused pose's
+   reference, the simulator's twin of a real drive, band comparison) beside the viewer;
 3. :mod:`accelcal.cli` and :mod:`accelcal.commands` -- the command line, a thin layer.
 """
 from accelcal.core.version import __version__

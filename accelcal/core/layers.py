@@ -28,11 +28,13 @@ LAYERS = {
     "accelcal.sim": 1, "accelcal.calib": 1,
     "accelcal.evaluate": 2,
     "accelcal.viewer": 2,
+    "accelcal.real": 2,
     "accelcal.cli": 3, "accelcal.commands": 3, "accelcal.__main__": 3,
 }
 #: packages of one layer that must not import each other: the simulator and the calibrator; the
 #: evaluation layer and the viewer (the viewer is handed what it shows, the evaluation never draws)
-SIDE_BY_SIDE = (("accelcal.sim", "accelcal.calib"), ("accelcal.evaluate", "accelcal.viewer"))
+SIDE_BY_SIDE = (("accelcal.sim", "accelcal.calib"), ("accelcal.evaluate", "accelcal.viewer"),
+                ("accelcal.real", "accelcal.viewer"))
 #: the rooms of the simulator and what each may import of the others (README, "How a drive is
 #: made"): the seed tree serves every room; the vehicle reads paths and roads; the sensor corrupts
 #: whatever truth it is handed and reads neither; the top floor (pipeline, trajectory, the package
@@ -55,6 +57,7 @@ ROOMS = (
     ("evaluate", ("accelcal.evaluate",)),
     ("evaluate/stress", ("accelcal.evaluate.stress",)),
     ("viewer", ("accelcal.viewer",)),
+    ("real", ("accelcal.real",)),
     ("sim", ("accelcal.sim",)),
     ("sim/path", ("accelcal.sim.path",)),
     ("sim/vehicle", ("accelcal.sim.vehicle",)),
