@@ -7,13 +7,29 @@ from accelcal.core.drive import import_table
 from accelcal.core.record import thaw
 from accelcal.core.errors import BadInput, did_you_mean
 
-HELP = "import your own recording (CSV/Parquet, column mapping by flags) as a drive file"
-DESCRIPTION = (HELP + ". Required: t and a_raw_x/y/z; optional references such as a_enc, enc_counts, f_true_x, v. "
+HELP = "import a recording as a drive file: your own table (CSV/Parquet), a comma2k19 segment, or one file per stream"
+DESCRIPTION = (HELP + ". "
+               "--format table (default): one CSV or Parquet, columns mapped by --map. Required: t and a_raw_x/y/z; "
+               "optional references such as a_enc, enc_counts, f_true_x, v. "
                "With --encoder, a_enc (the longitudinal acceleration `calibrate --reference encoder` trains on) is "
                "derived from the cumulative wheel counts enc_counts by the simulator's own differentiator "
                "(Savitzky-Golay second derivative over 0.5 s by default). "
                "Example: accelcal import log.csv --map t=time,a_raw_x=ax,a_raw_y=ay,a_raw_z=az,enc_counts=ticks "
-               "--encoder radius=0.31,ppr=200 --out drive.parquet")
+               "--encoder radius=0.31,ppr=200 --out drive.parquet. "
+               "--format comma2k19: a segment folder of comma.ai's comma2k19 dataset (holding processed_log/ and "
+               "global_pose/), e.g. accelcal import tests/data/comma2k19/b0c9d2329ad1606b_2018-08-02--08-34-47/40 "
+               "--format comma2k19 --out real.parquet. Every stream keeps its own clock and is aligned onto the "
+               "accelerometer's rows: speeds, gyro and pose by linear interpolation, GNSS fixes by the last fix at "
+               "or before the row (never a later one); no value across a gap longer than 5 median steps of a "
+               "stream (those rows are dropped and reported; the file is trimmed to the span every stream covers). "
+               "The device's forward-right-down becomes the drive's forward-left-up (y, z negated). Columns: t, "
+               "a_raw_x/y/z, w_raw_x/y/z (uncalibrated gyro), v (CAN speed), v_wheel_fl/fr/rl/rr, a_enc (the rear "
+               "wheels' mean speed through the simulator's encoder differentiator), steering_wheel (rad), gnss_lat/"
+               "lon/alt/speed/bearing/age/fix (u-blox), f_ref_x/y/z (the fused pose's specific force with WGS-84 "
+               "normal gravity: a reference good from 0 to 2 Hz, never truth), pose_e/n/u, pose_ve/vn/vu (local "
+               "ENU), pose_yaw/pitch/roll. The CAN latency (the wheel speeds' lag behind the IMU) is estimated "
+               "and recorded; --can-latency auto|SECONDS applies it. "
+               "--format streams: one CSV or Parquet per stream, mapped by --stream (below), aligned the same way.")
 #: --encoder keys -> EncoderSpec fields (accelcal.sim.sensor.encoder) and their types
 ENCODER_KEYS = {"radius": float, "ppr": int, "method": str, "window_s": float, "polyorder": int, "cutoff_hz": float}
 #: largest spread of the sample interval the differentiator accepts, relative to the median
@@ -22,8 +38,30 @@ MAX_DT_JITTER = 0.01
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
 
 
+FORMATS = ("table", "comma2k19", "streams")
+
+
 def add_arguments(p):
-    p.add_argument("file", help="CSV or Parquet recording")
+    from accelcal.real.generic import syntax_help
+
+    p.add_argument("file", nargs="?", default=None,
+                   help="the CSV or Parquet recording (--format table) or the segment folder (--format comma2k19); "
+                        "none with --format streams")
+    p.add_argument("--format", default="table", choices=FORMATS,
+                   help="table: one file, --map (default); comma2k19: a comma2k19 segment folder; streams: one "
+                        "file per stream, --stream")
+    p.add_argument("--stream", action="append", default=None, metavar="NAME=FILE[:KEY=COLUMN,...]",
+                   help="--format streams: " + syntax_help() + ". Example: --stream accel=imu.csv:t=time,x=ax,y=ay,"
+                        "z=az --stream speed=can.csv:t=time,v=speed")
+    p.add_argument("--frame", default=None, choices=("flu", "frd"),
+                   help="--format streams: the device frame of accel, gyro and the pose's quaternion: flu "
+                        "(forward-left-up, the drive file's; default) or frd (forward-right-down: y, z negated); "
+                        "comma2k19 is frd")
+    p.add_argument("--can-latency", default=None, metavar="auto|SECONDS",
+                   help="comma2k19 / streams: take the CAN streams' latency behind the IMU out of their times: "
+                        "auto (the estimate: cross-correlation of the rear wheels' speed derivative against "
+                        "a_raw_x, both low-passed at 1 Hz) or seconds (-1..1); default: estimated and recorded "
+                        "(meta can_latency_s), not applied")
     p.add_argument("--map", default=None, metavar="COL=SRC,...",
                    help="drive column = file column, comma separated (same-named columns map themselves)")
     p.add_argument("--encoder", default=None, metavar="radius=R,ppr=N[,...]",
@@ -93,6 +131,13 @@ def run(args):
 
     from accelcal.core.outputs import Output, check_outputs
 
+    if args.format != "table":
+        return _run_real(args)
+    for flag, val in (("--stream", args.stream), ("--frame", args.frame), ("--can-latency", args.can_latency)):
+        if val is not None:
+            raise BadInput(f"{flag} is for --format comma2k19 or streams, not a table import", field=flag)
+    if args.file is None:
+        raise BadInput("the recording to import is missing (accelcal import FILE --out drive.parquet)", field="FILE")
     out = Path(args.out)
     check_outputs([Output("--out", out, (".parquet",))], inputs=[args.file], force=args.force)
     if args.resample is not None and not (np.isfinite(args.resample) and args.resample > 0):
@@ -151,9 +196,92 @@ def _check_time_and_channels(drive, args):
 
 
 def render(r):
+    if r.get("format") in ("comma2k19", "streams"):
+        a, lat = r["alignment"], r["can_latency"]
+        est = "none" if lat["estimated_s"] is None else f"{1e3 * lat['estimated_s']:.0f} ms (correlation {lat['correlation']:.2f})"
+        n = sum(len(s.get("findings_text", [])) + len(s.get("gaps_text", [])) for s in r["streams"].values())
+        return (f"wrote {r['out']}: {r['rows']} rows, {r['duration_s']:.1f} s ({a['rows_kept']} of {a['rows_in']} "
+                f"accelerometer rows kept: {a['trimmed_start']} trimmed at the start, {a['trimmed_end']} at the end, "
+                f"{a['dropped_inside']} dropped in gaps), {len(r['columns'])} columns\n"
+                f"CAN latency estimated {est}, applied {1e3 * lat['applied_s']:.0f} ms; f_ref (a reference, "
+                f"not truth) good in {r['f_ref']['band_hz'][0]:g}-{r['f_ref']['band_hz'][1]:g} Hz"
+                + (f"\n{n} finding{'s' if n != 1 else ''} on the streams (listed on stderr; `--json` has them per "
+                   "stream)" if n else ""))
     extra = (f"; a_enc derived from enc_counts (radius {r['encoder']['radius']:g} m, {r['encoder']['ppr']} ppr, "
              f"{r['encoder']['method']})" if r.get("encoder") else "")
     head = f"wrote {r['out']}: {r['rows']} rows, {r['duration_s']:.1f} s, columns {', '.join(r['columns'])}{extra}"
     n = len(r.get("findings_text") or [])
     return head + (f"\n{n} finding{'s' if n != 1 else ''} on the time base and channels (listed on stderr; "
                    "`--json` has them per column)" if n else "")
+
+
+def _can_latency(text):
+    if text is None or text == "auto":
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        raise BadInput(f"{text!r} is neither auto nor a number of seconds", field="--can-latency") from None
+    if not (np.isfinite(v) and -1.0 <= v <= 1.0):
+        raise BadInput(f"{text!r} s is outside -1..1 s (a CAN latency is milliseconds)", field="--can-latency")
+    return v
+
+
+def _run_real(args):
+    """--format comma2k19 | streams: the streams read and checked, aligned, written (accelcal.real)."""
+    import time
+
+    from accelcal.core.outputs import Output, check_outputs
+    from accelcal.core.progress import log
+    from accelcal.real import assemble
+
+    start = time.perf_counter()
+    for flag, val in (("--map", args.map), ("--encoder", args.encoder), ("--time-unit", args.time_unit),
+                      ("--resample", args.resample)):
+        if val is not None:
+            raise BadInput(f"{flag} is for --format table; --format {args.format} reads its own layout", field=flag)
+    out = Path(args.out)
+    latency = _can_latency(args.can_latency)
+    if args.format == "comma2k19":
+        from accelcal.real import comma2k19
+
+        if args.stream or args.frame:
+            raise BadInput("--stream and --frame are for --format streams (a comma2k19 segment is its own layout, "
+                           "forward-right-down)", field="--stream" if args.stream else "--frame")
+        if args.file is None:
+            raise BadInput("the segment folder to import is missing (accelcal import SEGMENT_DIR --format comma2k19 "
+                           "--out drive.parquet)", field="SEGMENT_DIR")
+        check_outputs([Output("--out", out, (".parquet",))], inputs=[args.file], force=args.force)
+        streams = comma2k19.read_segment(args.file)
+        comma2k19.check_quaternions(streams["pose"])
+        where, frame = str(args.file), comma2k19.DEVICE_FRAME
+        meta = {"format": "comma2k19", "segment": comma2k19.segment_name(args.file),
+                "imported_from": str(Path(args.file).name), "pose_source": "comma2k19 global_pose",
+                "gnss": {"receiver": comma2k19.GNSS_RECEIVER}}
+    else:
+        from accelcal.real import generic
+
+        if args.file is not None:
+            raise BadInput(f"--format streams takes its files from --stream, not {args.file!r}", field="FILE")
+        if not args.stream:
+            raise BadInput("--format streams needs --stream NAME=FILE[:KEY=COLUMN,...] per stream", field="--stream")
+        files = [str(generic.parse_stream_flag(s)[1]) for s in args.stream]
+        check_outputs([Output("--out", out, (".parquet",))], inputs=files, force=args.force)
+        streams = generic.read_streams(args.stream)
+        where, frame = "--stream files", args.frame or "flu"
+        meta = {"format": "streams", "segment": None, "imported_from": ", ".join(Path(f).name for f in files),
+                "pose_source": "pose stream (--stream pose=...)", "gnss": {"receiver": "unknown (--stream gnss)"}}
+    cols, meta, rep = assemble.build(streams, frame=frame, can_latency=latency, meta=meta,
+                                     log=lambda line: log(f"accelcal import: {line}"))
+    drive, findings = assemble.to_drive(cols, meta, where, log=lambda line: log(f"accelcal import: {line}"))
+    drive.save(out)
+    est = rep["can_latency"]
+    return {"out": str(out), "format": args.format, "rows": drive.n, "duration_s": drive.duration,
+            "columns": list(drive.columns), "segment": meta.get("segment"), "t0_boot_s": meta["t0_boot_s"],
+            "alignment": rep["alignment"], "masked_nonfinite": rep["masked"],
+            "can_latency": {"estimated_s": est["latency_s"], "correlation": est["correlation"],
+                            "applied_s": rep["applied"]},
+            "f_ref": {"band_hz": list(assemble.FREF_BAND_HZ), "coherence": rep["coherence"]},
+            "streams": {n: {k: v for k, v in s.items()} for n, s in rep["streams"].items()},
+            "findings": findings.to_dict(), "findings_text": findings.lines(where), "odr_hz": drive.record.odr_hz,
+            "elapsed_s": time.perf_counter() - start}

@@ -12,8 +12,9 @@ Two sources share the format:
   band-limited truths ``f_band_*``/``a_band_*`` in drives written since they exist (row ``k``
   is at the instant ``t_k`` that closes the sensor's output block: ``f_true_*``/``a_kin_*`` are
   the instantaneous truth there, the band columns the truth as a perfect unit outputs it).
-* ``recording`` -- a user's real recording imported with :func:`import_table`;
-  only ``t`` and the raw accelerometer are required, references are optional.
+* ``recording`` -- a user's real recording imported with :func:`import_table` or a real drive's
+  streams aligned by ``accelcal import --format comma2k19|streams`` (:mod:`accelcal.real`); only ``t``
+  and the raw accelerometer are required, references are optional.
 
 Loading validates once at the boundary (schema version, required columns,
 monotonic time, finite values, the metadata's typed keys); everything past :meth:`Drive.load` trusts it.
@@ -75,6 +76,33 @@ COLUMNS: dict[str, tuple[str, str]] = {
                   "dynamic truth's tyres (optional: dynamic drives only)"),
     "grade": ("1", "road grade (rise/run) under the car along the path (optional: scenarios with a [road] "
                    "grade or roughness)"),
+    # a real drive's streams (``accelcal import --format comma2k19|streams``; accelcal.real): each on the
+    # accelerometer's rows, in the drive frame forward-left-up (README, "Importing a real drive")
+    **{f"v_wheel_{w}": ("m/s", f"{name} wheel speed from the car's CAN bus, interpolated onto the rows; optional")
+       for w, name in (("fl", "front left"), ("fr", "front right"), ("rl", "rear left"), ("rr", "rear right"))},
+    "steering_wheel": ("rad", "steering wheel angle from the CAN bus (at the steering wheel, not the road wheels: "
+                              "the steering ratio is the car's); optional"),
+    "gnss_lat": ("deg", "GNSS latitude of the fix held on this row (zero-order hold from the row where it "
+                        "arrived: a row never holds a fix newer than itself); optional"),
+    "gnss_lon": ("deg", "GNSS longitude of the held fix; optional"),
+    "gnss_alt": ("m", "GNSS altitude of the held fix (as the receiver reports it); optional"),
+    "gnss_speed": ("m/s", "GNSS ground speed of the held fix; optional"),
+    "gnss_bearing": ("deg", "GNSS course over ground of the held fix, clockwise from north; optional"),
+    "gnss_age": ("s", "time since the held fix arrived (the log's clock); optional"),
+    "gnss_fix": ("1", "1.0 on the first row that holds a new fix, else 0.0; optional"),
+    **{f"f_ref_{a}": ("m/s^2", f"a fused pose's specific force, drive frame, {a} axis: d/dt of its ECEF velocity + "
+                               "Coriolis + WGS-84 normal gravity, rotated into the device frame; a REFERENCE good "
+                               "in the band its metadata gives (references.f_ref.band_hz), never truth; optional")
+       for a in "xyz"},
+    **{f"pose_{a}": ("m", f"the fused pose's position, local ENU at its first sample, {name}; optional")
+       for a, name in (("e", "east"), ("n", "north"), ("u", "up"))},
+    **{f"pose_v{a}": ("m/s", f"the fused pose's velocity, local ENU, {name}; optional")
+       for a, name in (("e", "east"), ("n", "north"), ("u", "up"))},
+    "pose_yaw": ("rad", "Z-Y-X Euler yaw of the device's forward-left-up frame in the pose's ENU frame (about up, "
+                        "counter-clockwise from east), in (-pi, pi]; optional"),
+    "pose_pitch": ("rad", "Z-Y-X Euler pitch of the device frame in ENU (positive nose down, about the left "
+                          "axis); optional"),
+    "pose_roll": ("rad", "Z-Y-X Euler roll of the device frame in ENU (about forward); optional"),
 }
 SIM_REQUIRED: tuple[str, ...] = (
     "t", "f_true_x", "f_true_y", "f_true_z", "a_kin_x", "a_kin_y", "a_kin_z",

@@ -236,10 +236,12 @@ class Findings:
         return {"time": self.time, "channels": self.channels}
 
 
-def inspect(columns: dict) -> Findings:
+def inspect(columns: dict, channels=CHANNELS) -> Findings:
+    """The time base of ``columns["t"]`` and the saturated and stuck spans of each of ``channels`` there
+    (a real drive's import passes each stream's own columns: every stream is checked on its own clock)."""
     t = np.asarray(columns["t"], dtype=np.float64)
     tb = time_base(t)
-    chans = {c: channel(columns[c], t, tb["median_step"]) for c in CHANNELS if c in columns}
+    chans = {c: channel(columns[c], t, tb["median_step"]) for c in channels if c in columns}
     return Findings(tb, chans)
 
 

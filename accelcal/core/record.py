@@ -148,6 +148,20 @@ class Reference:
 
 
 @dataclass(frozen=True)
+class RecordingInfo:
+    """A real drive's own facts (``accelcal import --format comma2k19|streams``): the log's format and
+    segment, the log clock's time of row 0, the CAN latency estimated and the one applied (s; 0 unless
+    asked), the GNSS receiver its ``gnss_*`` columns come from."""
+
+    format: str | None = None
+    segment: str | None = None
+    t0_boot_s: float | None = None
+    can_latency_s: float | None = None
+    can_latency_applied: float = 0.0
+    gnss_receiver: str | None = None
+
+
+@dataclass(frozen=True)
 class Truth:
     """What only the oracle may read: the truth columns the drive has and the simulator's draws."""
 
@@ -186,9 +200,13 @@ class DriveRecord:
     events: tuple = ()                           # the scenario's events (simulated; TRUTH_META: not in a view)
     surface_stats: Mapping[str, Any] | None = None   # the road's roughness (likewise)
     truth: Truth | None = None
+    recording: RecordingInfo | None = None       # a real drive's log facts (None for a table import or sim)
 
     def reference(self, name: str) -> Reference | None:
-        return next((r for r in self.references if r.name == name), None)
+        """The reference called ``name`` ("encoder", "pose"), or the one whose columns are ``name_x/y/z``
+        ("f_ref")."""
+        return next((r for r in self.references if r.name == name
+                     or (r.columns and r.columns[0].rsplit("_", 1)[0] == name)), None)
 
     @property
     def unit(self) -> tuple[str, int] | None:
@@ -306,14 +324,23 @@ def _references(meta: Mapping, columns, where: str, encoder: Mapping | None) -> 
         out.append(Reference("encoder", ("a_enc",), _encoder_band(meta, where), freeze(encoder or {})))
     listed = _get(meta, ("references",))
     if listed is not None:
-        if not isinstance(listed, list):
-            raise _bad(where, "references", listed, "a list of {name, columns, band_hz}")
-        for i, r in enumerate(listed):
-            key = f"references[{i}]"
+        if isinstance(listed, _MAPS):
+            # the keyed form a real drive writes: {"f_ref": {"name": "pose", "columns": [...], "band_hz": ...}};
+            # an entry without a name is named by its key, without columns has KEY_x/y/z
+            items = [(f"references.{k}", {"name": k, "columns": [f"{k}_{a}" for a in AXES], **dict(r)}
+                      if isinstance(r, _MAPS) else r) for k, r in listed.items()]
+        elif isinstance(listed, list):
+            items = [(f"references[{i}]", r) for i, r in enumerate(listed)]
+        else:
+            raise _bad(where, "references", listed, "a list of {name, columns, band_hz} or an object of them")
+        for key, r in items:
+            if isinstance(r, _MAPS) and isinstance(r.get("columns"), tuple):
+                r = {**r, "columns": list(r["columns"])}
             if not isinstance(r, _MAPS) or not isinstance(r.get("name"), str) \
                     or not isinstance(r.get("columns"), list) or not r["columns"]:
                 raise _bad(where, key, r, "{name: str, columns: [str, ...], band_hz: [lo, hi] | null}")
             band = r.get("band_hz")
+            band = list(band) if isinstance(band, tuple) else band        # a frozen record's
             if band is not None and (not isinstance(band, list) or len(band) != 2
                                      or not all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in band)
                                      or not 0 <= band[0] < band[1]):
@@ -385,7 +412,19 @@ def build(meta: Mapping, columns, where: str = "drive") -> DriveRecord:
         odr_hz=_number(meta, ("odr_hz",), where), attitude=None if att is None else freeze(att),
         gravity=gravity, vehicle=None if vehicle is None else freeze(clean["vehicle"]), encoder=encoder,
         events=freeze(events or []), surface_stats=freeze(surface) if isinstance(surface, _MAPS) else None,
-        truth=truth)
+        truth=truth, recording=_recording(meta, where))
+
+
+def _recording(meta: Mapping, where: str) -> RecordingInfo | None:
+    """The real-drive keys (:class:`RecordingInfo`), None where the drive has none of them."""
+    if source_format := _str(meta, ("format",), where):
+        applied = _number(meta, ("can_latency_applied",), where, positive=False)
+        return RecordingInfo(format=source_format, segment=_str(meta, ("segment",), where),
+                             t0_boot_s=_number(meta, ("t0_boot_s",), where, positive=False),
+                             can_latency_s=_number(meta, ("can_latency_s",), where, positive=False),
+                             can_latency_applied=0.0 if applied is None else applied,
+                             gnss_receiver=_str(meta, ("gnss", "receiver"), where))
+    return None
 
 
 def calib_view(drive, keep=()):

@@ -154,3 +154,18 @@ def error_summary(a_enc: np.ndarray, a_true: np.ndarray, t: np.ndarray, ends_s: 
 
     return {"rmse_vs_a_kin_x": part(np.ones_like(end)), "rmse_vs_a_kin_x_interior": part(~end),
             "rmse_vs_a_kin_x_ends": part(end), "ends_s": float(ends_s)}
+
+
+def acceleration_from_speed(v: np.ndarray, fs: float, spec: EncoderSpec | None = None) -> np.ndarray:
+    """Longitudinal acceleration (m/s^2) from a wheel *speed* (m/s) sampled uniformly at ``fs`` Hz, by
+    the same differentiator as :func:`acceleration` (a car's CAN bus gives wheel speeds, not counts):
+    the speed integrated to a distance (trapezoid rule, from 0), that distance expressed in pulses of
+    ``spec`` (not rounded: no quantization is added) and handed to :func:`acceleration`. The
+    Savitzky-Golay second derivative of the integral is the same local fit's first derivative of
+    the speed, with the same window, band and end handling as a simulated drive's ``a_enc``."""
+    spec = (spec or EncoderSpec()).validate()
+    v = np.asarray(v, dtype=float)
+    if v.ndim != 1 or not np.isfinite(v).all():
+        raise BadInput("wheel speed must be a finite 1-D array", field="wheel_speed")
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) / fs)])
+    return acceleration(s * (spec.ppr / (2.0 * np.pi * spec.radius)), fs, spec)
