@@ -416,3 +416,160 @@ def test_the_synthetic_evaluator_sweeps_keys_the_sensor_schema_knows():
             return synthetic.evaluate({"cell": cell, "settings": {"axes": ["x"]}, "options": {}})["rows"][0]["raw_rmse"]
 
         assert raw(1000.0) > raw(10.0), key
+
+
+# -- a real drive's segment, broken one way at a time (issue 36) -------------------------------------------
+SEGMENT = Path(__file__).resolve().parent / "data" / "comma2k19" / "b0c9d2329ad1606b_2018-08-02--08-34-47" / "40"
+ACC = "processed_log/IMU/accelerometer"
+SPEED = "processed_log/CAN/speed"
+
+
+def _save(path: Path, a) -> None:
+    with open(path, "wb") as fh:          # numpy.save without the .npy suffix, as the dataset is laid out
+        np.save(fh, a)
+
+
+def _load(seg: Path, rel: str):
+    return np.load(seg / rel, allow_pickle=False)
+
+
+def _truncate(seg):
+    p = seg / ACC / "value"
+    p.write_bytes(p.read_bytes()[:1000])
+
+
+def _shuffle(seg):
+    t = _load(seg, f"{SPEED}/t")
+    _save(seg / SPEED / "t", np.random.default_rng(0).permutation(t))
+
+
+def _missing(seg):
+    shutil.rmtree(seg / "processed_log/CAN/wheel_speed")
+
+
+def _length(seg):
+    t = _load(seg, "processed_log/IMU/gyro_uncalibrated/t")
+    _save(seg / "processed_log/IMU/gyro_uncalibrated/t", t[:-7])
+
+
+def _many_nan(seg):
+    v = _load(seg, f"{SPEED}/value").copy()
+    v[::4] = np.nan
+    _save(seg / SPEED / "value", v)
+
+
+def _not_a_segment(seg):
+    shutil.rmtree(seg / "processed_log")
+    shutil.rmtree(seg / "global_pose")
+    (seg / "readme.txt").write_text("an empty folder\n")
+
+
+def _file_for_a_stream(seg):
+    shutil.rmtree(seg / ACC)
+    (seg / ACC).write_bytes(b"a file where a stream folder should be")
+
+
+def _corrupt(seg):
+    (seg / "global_pose/frame_positions").write_bytes(b"\x93NUMPY garbage that is no header")
+
+
+def _empty(seg):
+    d = seg / "processed_log/GNSS/live_gnss_ublox"
+    _save(d / "t", np.zeros(0))
+    _save(d / "value", np.zeros((0, 6)))
+
+
+def _pickled(seg):
+    with open(seg / SPEED / "value", "wb") as fh:
+        np.save(fh, np.array([{"speed": 1.0}] * 10, dtype=object), allow_pickle=True)
+
+
+def _not_unit_quaternion(seg):
+    q = _load(seg, "global_pose/frame_orientations").copy()
+    q[100] *= 2.0
+    _save(seg / "global_pose/frame_orientations", q)
+
+
+def _inf_time(seg):
+    t = _load(seg, "global_pose/frame_times").copy()
+    t[50] = np.inf
+    _save(seg / "global_pose/frame_times", t)
+
+
+def _wrong_width(seg):
+    v = _load(seg, "processed_log/CAN/wheel_speed/value")
+    _save(seg / "processed_log/CAN/wheel_speed/value", v[:, :3])
+
+
+def _no_overlap(seg):
+    t = _load(seg, f"{SPEED}/t")
+    _save(seg / SPEED / "t", t + 1000.0)
+    _save(seg / "processed_log/CAN/wheel_speed/t", t + 1000.0)
+
+
+#: (id, how the copy is broken, extra argv, what the one line must name)
+SEGMENT_CASES = [
+    ("segment-stream-truncated", _truncate, [], "accelerometer"),
+    ("segment-time-shuffled", _shuffle, [], "CAN/speed: 't': t is not strictly increasing"),
+    ("segment-stream-missing", _missing, [], "wheel_speed"),
+    ("segment-t-and-value-lengths-differ", _length, [], "gyro_uncalibrated"),
+    ("segment-mostly-nan", _many_nan, [], "CAN/speed"),
+    ("segment-folder-not-a-segment", _not_a_segment, [], "not a comma2k19 segment"),
+    ("segment-file-where-a-stream-folder-is", _file_for_a_stream, [], "accelerometer"),
+    ("segment-corrupt-npy", _corrupt, [], "frame_positions"),
+    ("segment-empty-stream", _empty, [], "live_gnss_ublox"),
+    ("segment-pickled-array", _pickled, [], "CAN/speed"),
+    ("segment-quaternion-not-unit", _not_unit_quaternion, [], "frame_orientations"),
+    ("segment-time-not-finite", _inf_time, [], "frame_times"),
+    ("segment-value-width", _wrong_width, [], "wheel_speed"),
+    ("segment-streams-do-not-overlap", _no_overlap, [], "CAN"),
+    ("segment-can-latency-not-a-number", None, ["--can-latency", "soon"], "--can-latency"),
+    ("segment-with-a-table-flag", None, ["--map", "t=time"], "--map"),
+    ("streams-unknown-stream", None, None, "--stream"),
+]
+
+
+@pytest.mark.parametrize("case", SEGMENT_CASES, ids=[c[0] for c in SEGMENT_CASES])
+def test_segment_fault(tmp_path, capsys, case):
+    name, breaker, extra, names = case
+    seg = tmp_path / "seg"
+    shutil.copytree(SEGMENT, seg)
+    if breaker is not None:
+        breaker(seg)
+    if extra is None:          # the generic form: a stream name it does not know
+        argv = ["import", "--format", "streams", "--stream", "acel=x.csv", "--out", "{ws}/out.parquet"]
+    else:
+        argv = ["import", "{ws}/seg", "--format", "comma2k19", *extra, "--out", "{ws}/out.parquet"]
+    run_case(main, tmp_path, capsys, (name, argv, 2, names))
+    assert not (tmp_path / "out.parquet").exists()
+
+
+def test_segment_that_is_a_file_and_an_out_that_exists(tmp_path, capsys):
+    (tmp_path / "seg.tar").write_bytes(b"an archive, not a folder")
+    run_case(main, tmp_path, capsys, ("file", ["import", "{ws}/seg.tar", "--format", "comma2k19", "--out",
+                                               "{ws}/o.parquet"], 2, "is a file"))
+    (tmp_path / "o.parquet").write_bytes(b"an earlier drive")
+    run_case(main, tmp_path, capsys, ("exists", ["import", str(SEGMENT), "--format", "comma2k19", "--out",
+                                                 "{ws}/o.parquet"], 2, "--out"))
+    assert (tmp_path / "o.parquet").read_bytes() == b"an earlier drive"
+
+
+def test_a_few_nan_rows_in_a_smooth_stream_are_masked_and_reported(tmp_path, capsys):
+    seg = tmp_path / "seg"
+    shutil.copytree(SEGMENT, seg)
+    v = _load(seg, f"{SPEED}/value").copy()
+    v[[1000, 1001, 3000]] = np.nan                 # two neighbours and one alone: 3 of 4974 samples
+    _save(seg / SPEED / "value", v)
+    a = _load(seg, f"{ACC}/value").copy()
+    a[2000] = np.nan                               # and one accelerometer row
+    _save(seg / ACC / "value", a)
+    out = tmp_path / "d.parquet"
+    assert main(["import", str(seg), "--format", "comma2k19", "--out", str(out), "--quiet", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    masked = {m["stream"]: m["nonfinite_samples"] for m in res["masked_nonfinite"]}
+    assert masked == {"speed": 3, "accel": 1}
+    d = Drive.load(out)
+    assert all(np.isfinite(c).all() for c in d.columns.values())
+    clean = tmp_path / "clean.parquet"
+    assert main(["import", str(SEGMENT), "--format", "comma2k19", "--out", str(clean), "--quiet"]) == 0
+    assert d.n == Drive.load(clean).n - 1          # the accelerometer's NaN row is the only row lost

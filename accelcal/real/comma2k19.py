@@ -106,7 +106,8 @@ def read_segment(seg: str | Path) -> dict[str, Stream]:
             raise BadInput(f"has shape {a.shape}, expected ({len(t)}, {len(cols)}) beside frame_times",
                            source=str(pose / arr), field=f"{POSE_DIR}/{arr}")
         parts.append(a)
-    s = Stream("pose", t, np.concatenate(parts, axis=1), POSE_COLUMNS, "smooth", source=str(pose)).validate()
+    s = Stream("pose", t, np.concatenate(parts, axis=1), POSE_COLUMNS, "smooth", source=str(pose),
+               t_field="frame_times").validate()
     out["pose"] = s
     return out
 

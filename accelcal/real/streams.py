@@ -45,6 +45,8 @@ class Stream:
     columns: tuple[str, ...]
     kind: str = "smooth"
     source: str = ""
+    #: the time array's name in messages (a comma2k19 pose's is ``frame_times``)
+    t_field: str = "t"
 
     @property
     def where(self) -> str:
@@ -59,8 +61,8 @@ class Stream:
             raise BadInput(f"stream kind {self.kind!r} is not one of {', '.join(KINDS)}", source=w, field="kind")
         t, v = self.t, self.values
         if not (isinstance(t, np.ndarray) and np.issubdtype(t.dtype, np.number)) or t.ndim != 1:
-            raise BadInput(f"time is not a 1-D numeric array (shape {getattr(t, 'shape', None)}, "
-                           f"dtype {getattr(t, 'dtype', type(t).__name__)})", source=w, field="t")
+            raise BadInput(f"{self.t_field} is not a 1-D numeric array (shape {getattr(t, 'shape', None)}, "
+                           f"dtype {getattr(t, 'dtype', type(t).__name__)})", source=w, field=self.t_field)
         if not (isinstance(v, np.ndarray) and np.issubdtype(v.dtype, np.number)):
             raise BadInput(f"values are not numeric (dtype {getattr(v, 'dtype', type(v).__name__)})",
                            source=w, field="value")
@@ -70,18 +72,18 @@ class Stream:
                            source=w, field="value")
         if len(t) != len(v):
             raise BadInput(f"{len(t)} times but {len(v)} values: the stream's t and value differ in length",
-                           source=w, field="t")
+                           source=w, field=self.t_field)
         if len(t) < MIN_SAMPLES:
-            raise BadInput(f"{len(t)} samples: a stream needs at least {MIN_SAMPLES}", source=w, field="t")
+            raise BadInput(f"{len(t)} samples: a stream needs at least {MIN_SAMPLES}", source=w, field=self.t_field)
         bad = ~np.isfinite(t)
         if bad.any():
             i = int(np.argmax(bad))
-            raise BadInput(f"time is not finite at sample {i} ({float(t[i])!r})", source=w, field="t")
+            raise BadInput(f"{self.t_field} is not finite at sample {i} ({float(t[i])!r})", source=w, field=self.t_field)
         dt = np.diff(t)
         if (dt <= 0).any():
             i = int(np.argmax(dt <= 0))
-            raise BadInput(f"time is not strictly increasing at sample {i + 1} ({float(t[i])!r} -> "
-                           f"{float(t[i + 1])!r})", source=w, field="t")
+            raise BadInput(f"{self.t_field} is not strictly increasing at sample {i + 1} ({float(t[i])!r} -> "
+                           f"{float(t[i + 1])!r})", source=w, field=self.t_field)
         return self
 
     @property
@@ -90,7 +92,7 @@ class Stream:
 
     def shifted(self, dt: float) -> "Stream":
         """The stream with every time ``dt`` earlier (a bus latency taken out)."""
-        return Stream(self.name, self.t - dt, self.values, self.columns, self.kind, self.source)
+        return Stream(self.name, self.t - dt, self.values, self.columns, self.kind, self.source, self.t_field)
 
 
 def drop_nonfinite(s: Stream, max_fraction: float = MAX_NONFINITE_FRACTION) -> tuple[Stream, dict | None]:
@@ -106,7 +108,7 @@ def drop_nonfinite(s: Stream, max_fraction: float = MAX_NONFINITE_FRACTION) -> t
         raise BadInput(f"{n_bad} of its {len(bad)} samples have a non-finite value (first at sample {i}, t = "
                        f"{float(s.t[i]):.6g}): more than {100 * max_fraction:g} % is no stream to interpolate",
                        source=s.where, field="value")
-    out = Stream(s.name, s.t[~bad], s.values[~bad], s.columns, s.kind, s.source)
+    out = Stream(s.name, s.t[~bad], s.values[~bad], s.columns, s.kind, s.source, s.t_field)
     return out, {"stream": s.name, "nonfinite_samples": n_bad, "first_t": float(s.t[i]),
                  "text": f"{s.where}: {n_bad} samples with a non-finite value masked (first at t = "
                          f"{float(s.t[i]):.3f} s); rows are interpolated across them only where the hole is "
