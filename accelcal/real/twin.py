@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -148,7 +147,6 @@ def twin_drive(real: Drive | str | os.PathLike, cfg: TwinConfig = TwinConfig(), 
     name = f"twin {Path(where).name}"
     ref, origin = recorded.reference_from_track(mo.t, mo.e, mo.n, mo.u, lever_arm=veh_cfg.lever_arm, lead_s=lead,
                                                 yaw=mo.yaw, opts=opts, name=name)
-    started = time.perf_counter()
     drive = pipeline.generate_drive(ref, sensor=cfg.sensor, sensor_overrides=cfg.sensor_overrides, truth=cfg.truth,
                                     seed=int(cfg.seed), unit_seed=int(cfg.unit_seed), vehicle=veh_cfg,
                                     physics_hz=cfg.physics_hz, cache=cache)
@@ -166,7 +164,7 @@ def twin_drive(real: Drive | str | os.PathLike, cfg: TwinConfig = TwinConfig(), 
         "sensor": {"preset": cfg.sensor, "overrides": dict(cfg.sensor_overrides)},
         "mount": {"name": cfg.mount if isinstance(cfg.mount, str) else None, "lever_arm_m": list(veh_cfg.lever_arm)},
         "vibration": _vibration_record(spec),
-        "truth": cfg.truth, "simulate_s": time.perf_counter() - started,
+        "truth": cfg.truth,
     }
     return drive.validate(name)
 
