@@ -266,3 +266,41 @@ def test_bad_inputs(pair, tmp_path):
     assert "--force" in line and hashlib.md5(out.read_bytes()).hexdigest() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["imported.parquet", "log.csv", "partial.parquet",
                                                           "sim.parquet", "twin.parquet"]
+
+
+def test_recorded_path_against_closed_forms():
+    """sim/path/recorded.py on tracks whose path, heading, speed and grade are known in closed form."""
+    from accelcal.sim.path import recorded
+
+    lever = (0.5, 0.3, 0.6)
+    # a circle of radius 200 m at 15 m/s, counter-clockwise: the heading is the tangent, angle + pi/2
+    t = np.arange(0.0, 20.0, 0.01)
+    ang = 15.0 / 200.0 * t
+    e, n = 200.0 * np.cos(ang), 200.0 * np.sin(ang)
+    ref, origin = recorded.reference_from_track(t, e, n, np.zeros_like(t), lever_arm=lever,
+                                                opts=recorded.PathOptions(grade=False))
+    assert origin == 0.0 and ref.t[0] == 0.0 and ref.t[-1] == pytest.approx(t[-1])
+    mid = (ref.t > 2) & (ref.t < 18)   # away from the smoothing spline's natural ends
+    a = 15.0 / 200.0 * ref.t[mid]
+    head = a + np.pi / 2
+    assert np.abs(ref.heading[mid] - head).max() < 1e-4
+    assert np.abs(ref.speed[mid] - 15.0).max() < 1e-3
+    # the chassis origin is the sensor less the lever arm turned by the heading (x forward, y left)
+    ex = 200.0 * np.cos(a) - (np.cos(head) * lever[0] - np.sin(head) * lever[1])
+    ny = 200.0 * np.sin(a) - (np.sin(head) * lever[0] + np.cos(head) * lever[1])
+    assert np.hypot(ref.x[mid] - ex, ref.y[mid] - ny).max() < 2e-3
+    # a 3 km straight road whose grade is 4 % plus a 300 m wave, its heights as a tangent plane at the start
+    # sees them (the sphere's drop d^2 / 2R below the plane taken off: 0.7 m at 3 km, 4.7e-4 of grade)
+    t = np.arange(0.0, 200.0, 0.01)
+    d = 15.0 * t
+    c, s = np.cos(0.5), np.sin(0.5)
+    h = 0.04 * d + 3.0 * np.sin(2 * np.pi * d / 300.0)
+    u = h - d ** 2 / (2 * recorded.EARTH_RADIUS_M)
+    ref, _ = recorded.reference_from_track(t, c * d, s * d, u, lever_arm=lever)
+    rows = np.array(ref.meta["surface"]["grade"])
+    # the road's distance is the chassis's arc length from the path's start; the sensor is lever[0] ahead
+    dist = rows[:, 0]
+    want = 0.04 + 3.0 * 2 * np.pi / 300.0 * np.cos(2 * np.pi * (dist - lever[0]) / 300.0)
+    inner = (dist > 100) & (dist < 2900)
+    assert np.abs(rows[inner, 1] - want[inner]).max() < 1e-4
+    assert np.median(np.diff(dist)) == pytest.approx(recorded.DEFAULT_GRADE_STEP_M)
