@@ -25,10 +25,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import butter, sosfiltfilt
 
 from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput
 from accelcal.core.vocab import TRUTH_MODES
+from accelcal.sim import pipeline
+from accelcal.sim.path import recorded
+from accelcal.sim.sensor import spec_file
+from accelcal.sim.vehicle import car as vehicle
 
 #: The pose columns a twin needs (the drive-file contract of issue 36); ``pose_yaw`` is used when present.
 POSE_REQUIRED = ("pose_e", "pose_n", "pose_u", "pose_ve", "pose_vn", "pose_vu")
@@ -124,11 +129,6 @@ def check_real(path: str | os.PathLike, duration: float | None = None) -> RealMo
 
 def twin_drive(real: Drive | str | os.PathLike, cfg: TwinConfig = TwinConfig(), *, cache=None) -> Drive:
     """The twin of a real drive (module docstring); BadInput on a drive without a pose."""
-    from accelcal.sim import pipeline
-    from accelcal.sim.path import recorded
-    from accelcal.sim.sensor import spec_file
-    from accelcal.sim.vehicle import car as vehicle
-
     if not isinstance(real, Drive):
         where = str(real)
         real = Drive.load(real)
@@ -177,8 +177,6 @@ def _vibration_record(spec) -> dict:
 
 def lowpass(x: np.ndarray, fs: float, hz: float = 1.0) -> np.ndarray:
     """Zero-phase 2nd-order Butterworth low-pass (scipy ``butter`` + ``sosfiltfilt``)."""
-    from scipy.signal import butter, sosfiltfilt
-
     return sosfiltfilt(butter(2, hz, fs=fs, output="sos"), np.asarray(x, dtype=float))
 
 
