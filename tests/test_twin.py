@@ -243,11 +243,11 @@ def test_bad_inputs(pair, tmp_path):
     assert str(imported) in line and "pose_e" in line
     # a drive missing one pose column only
     d = Drive.load(real_path)
-    del d.columns["pose_vu"]
+    del d.columns["pose_u"]
     partial = tmp_path / "partial.parquet"
     d.save(partial)
     line = _one_line_exit2(_cli("twin", partial, "--out", out))
-    assert str(partial) in line and "pose_vu" in line
+    assert str(partial) in line and "pose_u" in line
     # an unknown preset: the preset lookup's own message
     line = _one_line_exit2(_cli("twin", real_path, "--sensor", "no-such-part", "--out", out))
     from accelcal.core.errors import BadInput

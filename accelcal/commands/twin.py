@@ -5,8 +5,8 @@ from accelcal.commands.sensors import parse_overrides
 
 HELP = "replay a real drive's motion (its fused pose) through the simulated car and a sensor preset"
 DESCRIPTION = (
-    "Make the simulator's twin of a real drive: the fused pose's track (pose_e, pose_n, pose_u; pose_ve, "
-    "pose_vn, pose_vu; pose_yaw where present) becomes a reference path (a C2 smoothing spline of the plan, "
+    "Make the simulator's twin of a real drive: the fused pose's track (pose_e, pose_n, pose_u; pose_yaw "
+    "where present) becomes a reference path (a C2 smoothing spline of the plan, "
     "its speed and tangent heading, the road's grade from the height along the path) that the dynamic MuJoCo "
     "car follows, with the chosen sensor preset and mount. The output is an ordinary simulated drive file "
     "(every column a simulated drive has, f_band_* included) over the same span as the real drive, whose "
@@ -93,8 +93,9 @@ def render(r):
              f"{tw['of']['file']} ({r['real_duration_s']:.2f} s; sensor {tw['sensor']['preset']}, mount "
              f"{tw['mount']['name'] or tw['mount']['lever_arm_m']}, vibration "
              f"{'on' if tw['vibration']['enabled'] else 'off'}, {tw['truth']} truth)",
-             f"path: RMS {f['path_rms_m']:.3f} m from the pose's track; speed RMS {f['speed_rms_vs_pose']:.3f} m/s "
-             f"vs the pose" + (f", {f['speed_rms_vs_can']:.3f} m/s vs CAN" if "speed_rms_vs_can" in f else "")]
+             f"path: RMS {f['path_rms_m']:.3f} m from the pose's track; speed RMS "
+             + ", ".join(f"{f[k]:.3f} m/s vs {w}" for k, w in (("speed_rms_vs_pose", "the pose"),
+                                                                ("speed_rms_vs_can", "CAN")) if k in f)]
     for ref in ("f_ref", "a_raw"):
         c = f.get(f"corr_1hz_vs_{ref}")
         if c:

@@ -1,7 +1,7 @@
 """The simulator's twin of a real drive: the recorded motion replayed through the simulator's own car.
 
 ``twin_drive(real, ...)`` takes a real drive file's fused pose (``pose_e/n/u`` m in a local ENU frame,
-``pose_ve/vn/vu`` m/s, optionally ``pose_yaw`` rad; the drive-file contract of issue 36) and builds a
+optionally ``pose_yaw`` rad; the drive-file contract of issue 36) and builds a
 reference path from it (:func:`accelcal.sim.path.recorded.reference_from_track`: a C2 smoothing spline
 of the plan, its speed, its tangent heading, the road's grade from the height along the path), then
 runs the same chain a scenario drive runs (:func:`accelcal.sim.pipeline.generate_drive`): by default
@@ -12,10 +12,12 @@ within one output period of its last; its ``meta["twin"]`` says of which real dr
 (file name, format, segment, duration), how its path was built, and which sensor, mount and
 vibration it has. So the twin differs from a simulated drive only in where its path came from.
 
-The vertical velocity ``pose_vu`` is required as part of the pose but not used: the grade comes from
-the height ``pose_u`` along the path, the speed and heading from the plan; ``pose_ve, pose_vn`` are
-used for the reported speed check (:func:`twin_figures`), not to build the path (the smoothed
-positions' derivative is consistent with the path the car follows, by construction).
+Only ``pose_e, pose_n, pose_u`` are needed: the grade comes from the height along the path, the speed
+and heading from the plan (the smoothed positions' derivative is the path the car follows, by
+construction); ``pose_yaw`` where present sets the heading below 1 m/s; ``pose_ve, pose_vn`` where
+present are used for the reported speed check (:func:`twin_figures`), never to build the path. The
+vertical velocity, pitch and roll are not read: road bank (from roll less the body's roll and the
+mount's) is not taken, the twin's road is level across.
 """
 from __future__ import annotations
 
@@ -35,9 +37,11 @@ from accelcal.sim.path import recorded
 from accelcal.sim.sensor import spec_file
 from accelcal.sim.vehicle import car as vehicle
 
-#: The pose columns a twin needs (the drive-file contract of issue 36); ``pose_yaw`` is used when present.
-POSE_REQUIRED = ("pose_e", "pose_n", "pose_u", "pose_ve", "pose_vn", "pose_vu")
-POSE_OPTIONAL = ("pose_yaw", "pose_pitch", "pose_roll")
+#: The pose columns a twin needs (the drive-file contract of issue 36): the plan and the height. Read
+#: when present: ``pose_yaw`` (the heading below 1 m/s), ``pose_ve, pose_vn`` (the speed check of
+#: :func:`twin_figures`); ``pose_vu``, ``pose_pitch``, ``pose_roll`` are not used (module docstring).
+POSE_REQUIRED = ("pose_e", "pose_n", "pose_u")
+POSE_OPTIONAL = ("pose_ve", "pose_vn", "pose_yaw")
 #: Named mounts (imu site from the chassis centre of mass, m, chassis frame x forward, y left, z up).
 #: ``windshield``: a phone or dash camera behind the rear-view mirror of a mid-size car, about half a
 #: metre ahead of the centre of mass and 0.6 m above it (a rough placement, from memory, not measured).
@@ -92,8 +96,6 @@ class RealMotion:
     e: np.ndarray
     n: np.ndarray
     u: np.ndarray
-    ve: np.ndarray
-    vn: np.ndarray
     yaw: np.ndarray | None
     meta: dict
 
@@ -117,8 +119,7 @@ def read_motion(real: Drive, where: str, duration: float | None = None) -> RealM
         raise BadInput(f"spans {t[-1] - t[0]:.3g} s; a twin needs at least {MIN_DURATION_S:g} s", source=where,
                        field="column t")
     get = {c: np.asarray(cols[c], dtype=float)[keep] for c in (*POSE_REQUIRED, *POSE_OPTIONAL) if c in cols}
-    return RealMotion(where, t, get["pose_e"], get["pose_n"], get["pose_u"], get["pose_ve"], get["pose_vn"],
-                      get.get("pose_yaw"), dict(real.meta))
+    return RealMotion(where, t, get["pose_e"], get["pose_n"], get["pose_u"], get.get("pose_yaw"), dict(real.meta))
 
 
 def check_real(path: str | os.PathLike, duration: float | None = None) -> RealMotion:
@@ -189,8 +190,9 @@ def twin_figures(twin: Drive, real: Drive) -> dict:
     ri = lambda c: np.interp(t, real.t, np.asarray(real[c], dtype=float))  # noqa: E731
     de, dn = ri("pose_e") - ri("pose_e")[0], ri("pose_n") - ri("pose_n")[0]
     x, y = twin["x"] - twin["x"][0], twin["y"] - twin["y"][0]
-    out = {"path_rms_m": float(np.sqrt(np.mean((x - de) ** 2 + (y - dn) ** 2))),
-           "speed_rms_vs_pose": float(np.sqrt(np.mean((twin["v"] - np.hypot(ri("pose_ve"), ri("pose_vn"))) ** 2)))}
+    out = {"path_rms_m": float(np.sqrt(np.mean((x - de) ** 2 + (y - dn) ** 2)))}
+    if "pose_ve" in real.columns and "pose_vn" in real.columns:
+        out["speed_rms_vs_pose"] = float(np.sqrt(np.mean((twin["v"] - np.hypot(ri("pose_ve"), ri("pose_vn"))) ** 2)))
     if "v" in real.columns:
         out["speed_rms_vs_can"] = float(np.sqrt(np.mean((twin["v"] - ri("v")) ** 2)))
     fs = float(1.0 / np.median(np.diff(t)))
