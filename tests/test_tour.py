@@ -2,7 +2,7 @@
 folder, from a checkout or a wheel.
 
 Fast (``make test``): every ``accelcal ...`` line parses with the CLI's own parser (a renamed flag
-or subcommand fails here), every ``python -c`` line compiles, every file a line reads was written
+or subcommand fails here), every ``python -c`` line compiles, every file a line reads was written (or ships under tests/data)
 by an earlier line, everything goes under ``out/``, a ``--test`` drive is of the training drives'
 unit, and the sweeps are named by their shipped names (which a wheel has too).
 
@@ -96,9 +96,16 @@ def _accelcal_paths(argv: list[str]) -> tuple[list[str], list[str]]:
     return read, written
 
 
+#: what the repository ships for the tour to read: the real example segment (a checkout has it; the slow
+#: run copies it beside the tour, as a user who cloned the repository has it)
+SHIPPED = "tests/data/"
+
+
 def _is_written(path: str, written: list[str]) -> bool:
-    """``path`` was written, or is a folder that holds something written."""
+    """``path`` was written, or is a folder that holds something written, or is shipped (:data:`SHIPPED`)."""
     p = path.rstrip("/")
+    if p.startswith(SHIPPED) and (REPO / p).exists():
+        return True
     return any(w.rstrip("/") == p or w.startswith(p + "/") for w in written)
 
 
@@ -270,6 +277,7 @@ def test_tour_runs_in_order_in_an_empty_folder(commands, tmp_path):
         assert path.exists(), f"no {name} in {bin_dir} (set ACCELCAL_TOUR_BIN to a venv's bin)"
     run_dir = tmp_path / "tour"
     run_dir.mkdir()
+    shutil.copytree(REPO / SHIPPED, run_dir / SHIPPED)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["ACCELCAL_CACHE"] = str(tmp_path / "cache")
 
