@@ -2,8 +2,8 @@
 folder, from a checkout or a wheel.
 
 Fast (``make test``): every ``accelcal ...`` line parses with the CLI's own parser (a renamed flag
-or subcommand fails here), every ``python -c`` line compiles, every file a line reads was written (or ships under tests/data)
-by an earlier line, everything goes under ``out/``, a ``--test`` drive is of the training drives'
+or subcommand fails here), every ``python -c`` line compiles, every file a line reads was written
+by an earlier line (or ships under tests/data), everything goes under ``out/``, a ``--test`` drive is of the training drives'
 unit, and the sweeps are named by their shipped names (which a wheel has too).
 
 Slow (``make test-slow``): every line runs, in order, in a temporary folder, with the installed
