@@ -54,8 +54,8 @@ WINDOW = "hann"
 #: most spread of the sample interval (relative to its median) taken as uniform sampling
 MAX_JITTER = 0.01
 #: references, in the order they are looked for, and what each is
-REFERENCES = (("f_ref", "fused-pose specific force (a real drive's reference)"),
-              ("f_band", "band-limited truth (what a perfect unit outputs)"),
+REFERENCES = (("f_ref", "a real drive's fused-pose specific force"),
+              ("f_band", "a simulated drive's band-limited truth, what a perfect unit outputs"),
               ("f_true", "instantaneous true specific force"))
 
 
