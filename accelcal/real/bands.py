@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
+from scipy.signal import welch
 
 from accelcal.core.errors import BadInput
 
@@ -187,8 +188,6 @@ def band_power(freq: np.ndarray, psd: np.ndarray, lo: float, hi: float, nyquist:
 
 def welch_psd(x: np.ndarray, fs: float, segment_s: float = SEGMENT_S) -> tuple[np.ndarray, np.ndarray]:
     """(frequencies, one-sided PSD in units^2/Hz) of ``x`` about its mean (:data:`WINDOW`, :data:`OVERLAP`)."""
-    from scipy.signal import welch
-
     nperseg = int(round(segment_s * fs))
     x = np.asarray(x, dtype=np.float64)
     return welch(x - x.mean(), fs=fs, window=WINDOW, nperseg=nperseg, noverlap=int(nperseg * OVERLAP),

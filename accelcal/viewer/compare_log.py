@@ -26,7 +26,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from accelcal.viewer._series import TIME, duration_column, send_scalars
+from accelcal.viewer._series import duration_column, send_scalars
+from accelcal.viewer.recording import _recording_id, _write, new_recording
 
 FREQ = "frequency_mHz"
 AXES = ("x", "y", "z")
@@ -97,8 +98,6 @@ def compare_blueprint() -> rrb.Blueprint:
 def save_compare_recording(path: str | os.PathLike, drives: list[dict], *, bands: list[str], ratios: dict,
                            table: str) -> dict:
     """Write the recording to ``path`` (atomic); ``{"path", "rrd_bytes", "series"}``."""
-    from accelcal.viewer.recording import _recording_id, _write, new_recording
-
     out: dict = {}
 
     def fill(tmp):
