@@ -109,7 +109,7 @@ def _drive_line(key: str, d: dict) -> str:
 def render(r, plain: bool = False) -> str:
     m = r["method"]
     lines = [_drive_line("A", r["a"]), _drive_line("B", r["b"]),
-             f"RMS in m/s^2 per band: sqrt of a Welch PSD ({m['window']}, {m['segment_s']:g} s segments, "
+             f"RMS in m/s^2 per band: sqrt of a Welch PSD ({m['window'].capitalize()}, {m['segment_s']:g} s segments, "
              f"{100 * m['overlap']:g} % overlap) integrated over the band, about the mean (row 'mean'); "
              "residual = a_raw - reference; ratio = B / A; '-': band not below that drive's Nyquist ('nyq')",
              "",
