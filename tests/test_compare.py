@@ -256,6 +256,13 @@ def test_a_short_drive_is_exit_2_one_line(pair, tmp_path, capsys):
     assert rc == 2 and len(err) == 1 and "short.parquet" in err[0] and "16 s" in err[0], err
 
 
+def test_too_short_a_segment_is_exit_2_one_line(pair, capsys):
+    rc, _, err = _run(["compare", *pair, "--segment", "1"], capsys)
+    assert rc == 2 and len(err) == 1 and "--segment" in err[0] and "at least 4 s" in err[0], err
+    rc, out, _ = _run(["compare", *pair, "--segment", "4", "--json"], capsys)
+    assert rc == 0 and json.loads(out)["method"]["segment_s"] == 4.0
+
+
 @pytest.mark.parametrize("flag, name", [("--plot", "p.png"), ("--rerun", "r.rrd")])
 def test_an_existing_output_is_not_replaced_without_force(pair, tmp_path, capsys, flag, name):
     target = tmp_path / name

@@ -20,7 +20,7 @@ def add_arguments(p):
     p.add_argument("a", metavar="A.parquet", help="first drive (e.g. the real one); ratios are B / A")
     p.add_argument("b", metavar="B.parquet", help="second drive (e.g. its simulated twin)")
     p.add_argument("--segment", type=float, default=None, metavar="S",
-                   help="Welch segment length in seconds (default 8: 0.125 Hz bins, four in the 0-0.5 Hz band); "
+                   help="Welch segment length in seconds, at least 4 (default 8: 0.125 Hz bins, four in the 0-0.5 Hz band); "
                         "each drive must last at least two segments")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="write the PSD overlay to a PNG")
     p.add_argument("--rerun", default=None, metavar="FILE.rrd", help="write a Rerun recording of both drives")

@@ -50,6 +50,8 @@ BANDS: tuple[tuple[float, float | None], ...] = (
     (0.0, 0.5), (0.5, 2.0), (2.0, 5.0), (5.0, 10.0), (10.0, 20.0), (20.0, 35.0), (35.0, None))
 #: Welch segment length (s): 0.125 Hz bins, four in the lowest band
 SEGMENT_S = 8.0
+#: shortest segment accepted (--segment): 0.25 Hz bins, two in the lowest band
+MIN_SEGMENT_S = 4.0
 OVERLAP = 0.5
 WINDOW = "hann"
 #: most spread of the sample interval (relative to its median) taken as uniform sampling
@@ -232,8 +234,9 @@ def drive_bands(columns: Mapping[str, np.ndarray], name: str = "drive", *, segme
     if missing:
         raise BadInput(f"column {missing[0]!r} is missing: compare needs t and a_raw_x/y/z", source=name,
                        field=f"column {missing[0]}")
-    if not (np.isfinite(segment_s) and segment_s > 0):
-        raise BadInput(f"{segment_s!r} must be a positive number of seconds", field="--segment")
+    if not (np.isfinite(segment_s) and segment_s >= MIN_SEGMENT_S):
+        raise BadInput(f"{segment_s!r} s is too short a segment: at least {MIN_SEGMENT_S:g} s, so that the "
+                       f"0-{bands[0][1]:g} Hz band holds two bins", field="--segment")
     t = np.asarray(columns["t"], dtype=np.float64)
     duration = float(t[-1] - t[0]) if len(t) > 1 else 0.0
     if duration < min_duration(segment_s):
