@@ -35,7 +35,7 @@ from accelcal.core import outputs, progress
 from accelcal.core.errors import BadInput
 
 COMMANDS = ("demo", "drive", "calibrate", "apply", "paper", "allan", "stress", "view",
-            "scenarios", "sensors", "sweeps", "ladder", "drives", "import", "twin")
+            "scenarios", "sensors", "sweeps", "ladder", "drives", "import", "twin", "compare")
 
 
 class _Parser(argparse.ArgumentParser):
