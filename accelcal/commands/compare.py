@@ -22,6 +22,10 @@ def add_arguments(p):
     p.add_argument("--segment", type=float, default=None, metavar="S",
                    help="Welch segment length in seconds, at least 4 (default 8: 0.125 Hz bins, four in the 0-0.5 Hz band); "
                         "each drive must last at least two segments")
+    p.add_argument("--window", default=None, metavar="START:END",
+                   help="compare only the rows with START <= t - t0 < END seconds of each drive (t0 its first row; "
+                        "either side may be empty: 30: is from 30 s to the end), e.g. the half of a real minute a "
+                        "vibration profile was not fitted on")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="write the PSD overlay to a PNG")
     p.add_argument("--rerun", default=None, metavar="FILE.rrd", help="write a Rerun recording of both drives")
 
@@ -41,7 +45,9 @@ def run(args):
     check_outputs([Output("--plot", args.plot, (".png",)), Output("--rerun", args.rerun, (".rrd",))],
                   inputs=[args.a, args.b], force=args.force)
     segment = bands.SEGMENT_S if args.segment is None else args.segment
-    drives = [Drive.load(args.a), Drive.load(args.b)]
+    window = parse_window(args.window)
+    drives = [cut(Drive.load(args.a), window), Drive.load(args.b)]
+    drives[1] = cut(drives[1], window)
     c = bands.Comparison(*(bands.drive_bands(d.columns, str(d.path), segment_s=segment) for d in drives),
                          segment_s=segment)
     out = c.to_dict()
@@ -59,6 +65,39 @@ def run(args):
         out["rerun"] = save_compare_recording(args.rerun, _viewer_drives(c, out), bands=out["bands"],
                                               ratios=_ratios(out), table=render(out, plain=True))
     return out
+
+
+def parse_window(text: str | None) -> tuple[float, float] | None:
+    """``"30:60"`` -> (30.0, 60.0); an empty side is 0 or infinity; BadInput naming --window otherwise."""
+    import math
+
+    from accelcal.core.errors import BadInput
+
+    if text is None:
+        return None
+    lo, sep, hi = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        start = float(lo) if lo.strip() else 0.0
+        end = float(hi) if hi.strip() else math.inf
+    except ValueError:
+        raise BadInput(f"{text!r} is not START:END in seconds (e.g. 30:60, or 30: to the end)",
+                       field="--window") from None
+    if not (math.isfinite(start) and start >= 0 and end > start):
+        raise BadInput(f"{text!r} needs 0 <= START < END", field="--window")
+    return start, end
+
+
+def cut(drive, window: tuple[float, float] | None):
+    """The drive's rows inside ``window`` (seconds from its first row); the drive itself without one."""
+    if window is None:
+        return drive
+    import numpy as np
+
+    rel = np.asarray(drive.t, dtype=np.float64) - float(drive.t[0])
+    i, j = np.searchsorted(rel, window[0], side="left"), np.searchsorted(rel, window[1], side="left")
+    return drive.slice(int(i), int(j))
 
 
 def _reference_band(meta: dict, ref: str | None):
