@@ -68,7 +68,8 @@ def calibrate(train: Sequence, *, trainers=("lm",), reference: str = "truth", fe
               with_uncertainty: bool = True, turn_on_sigma=None, online: str = "none",
               gravity: float = STANDARD_GRAVITY, drive_offsets: bool = True,
               allow_same_drive: bool = False, encoder_ends_s: float | None = None,
-              level: str = "none") -> CalibrationReport:
+              level: str = "none", split=None, score_band=None, fit_band=None,
+              constant: str = "reference") -> CalibrationReport:
     """Train the requested calibrators on ``train`` drives and evaluate them on test data.
 
     ``train``: drives (``accelcal.core.drive.Drive``) to train on; each is cut chronologically into

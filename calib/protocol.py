@@ -29,9 +29,15 @@ References (training targets) and the truth each one is scored against, by ``tim
   practical case, x axis only), scored against ``a_band_x`` / ``a_kin_x``, the quantity the encoder
   approximates.
 
+* ``pose``      -> trained on ``f_ref_<axis>`` (a real drive's fused pose's specific force, any axes).
+
 A drive without the band-limited columns (a recording, or a drive written before them) falls back
-to the instantaneous truth; a recording without any truth column is scored against its reference
-column itself. Either fallback is stated in :attr:`Columns.note`.
+to the instantaneous truth. A real drive has no truth but its fused pose's specific force
+``f_ref_<axis>`` (:mod:`accelcal.real`): every reference is then scored against ``f_ref`` in its band
+(``meta["references"]["f_ref"]["band_hz"]``, else :data:`accelcal.calib.inband.DEFAULT_F_REF_BAND`),
+both sides band-limited by the same zero-phase filter (:mod:`accelcal.calib.inband`,
+:attr:`Columns.band_hz`). A recording without either is scored against its reference column itself.
+Each fallback is stated in :attr:`Columns.note`.
 """
 from __future__ import annotations
 
@@ -48,6 +54,11 @@ from accelcal.core.vocab import AXES, REFERENCES, TIMINGS
 #: the levelled encoder's column (:mod:`accelcal.calib.levelling`; named here, where the CLI's help can
 #: read it without scipy)
 LEVEL_COLUMN = "a_enc_level"
+#: a real drive's reference columns' prefix (the fused pose's specific force) and their band's meta key
+F_REF = "f_ref"
+#: Hz: the band assumed when a drive's meta lacks ``references.f_ref.band_hz`` (the value of
+#: :data:`accelcal.calib.inband.DEFAULT_F_REF_BAND`, named here where the CLI reads it without scipy)
+DEFAULT_F_REF_BAND = (0.0, 2.0)
 DEFAULT_FRACTIONS = (0.70, 0.15, 0.15)
 FRACTIONS_WITH_TEST = (0.85, 0.15, 0.0)
 #: Which truth the outputs are trained on and scored against (module docstring).
@@ -79,6 +90,8 @@ def reference_columns(reference: str, axes: tuple[str, ...], level: str = "none"
         return [f"f_true_{a}" for a in axes], [f"f_true_{a}" for a in axes]
     if reference == "kinematic":
         return [f"a_kin_{a}" for a in axes], [f"a_kin_{a}" for a in axes]
+    if reference == "pose":
+        return [f"{F_REF}_{a}" for a in axes], [f"{F_REF}_{a}" for a in axes]
     if axes != ("x",):
         raise BadInput(f"reference 'encoder' gives the longitudinal (x) acceleration only; axes {''.join(axes)!r} "
                        "need --reference truth or kinematic", field="--axes")
@@ -97,6 +110,7 @@ class Columns:
     note: str | None = None      # why the truth is not the one asked for (a fallback), or None
     has_truth: bool = True       # False: a recording, scored against its reference itself
     reference: str = ""          # the reference's name (REFERENCES), what a recording is scored against
+    band_hz: tuple[float, float] | None = None   # scored in this band (f_ref's): both sides band-limited
 
     @property
     def scored_against(self) -> str:
@@ -121,6 +135,10 @@ def truth_columns(reference: str, axes: tuple[str, ...], timing: str = "band", d
         raise BadInput(f"timing {timing!r} is not one of {', '.join(TIMINGS)}", field="--timing")
     target, truth = reference_columns(reference, axes, level)
     named = [(drive_name(d, i), d) for i, d in enumerate(drives)]
+    if reference == "pose":
+        # a real drive's own reference: trained on it and scored against it, in its band
+        band, note = reference_band([d for _, d in named]) if named else (None, None)
+        return Columns(tuple(target), tuple(target), timing, note, reference=reference, band_hz=band)
     note = None
     if timing == "band":
         band = [f"{BAND[column_prefix(c)]}_{c[-1]}" for c in truth]
@@ -132,11 +150,43 @@ def truth_columns(reference: str, axes: tuple[str, ...], timing: str = "band", d
             note = (f"{lacking[0]} has no band-limited truth (column {lacking[1]!r}): scored against the "
                     f"instantaneous truth {column_prefix(truth[0])} instead")
     lacking = next(((w, c) for w, d in named for c in truth if c not in d), None)
+    pose = [f"{F_REF}_{a}" for a in axes]
+    if lacking is not None and named and all(c in d for _, d in named for c in pose):
+        # a real drive: no truth, but the fused pose's specific force, which every reference is scored against
+        band, note = reference_band([d for _, d in named])
+        return Columns(tuple(target), tuple(pose), timing, note, reference=reference, band_hz=band)
     if lacking is not None:
         note = (f"{lacking[0]} has no truth (column {lacking[1]!r}, a recording): scored against the "
                 f"reference {column_prefix(target[0])} itself")
         return Columns(tuple(target), tuple(target), timing, note, has_truth=False, reference=reference)
     return Columns(tuple(target), tuple(truth), timing, note)
+
+
+def reference_band(drives) -> tuple[tuple[float, float], str | None]:
+    """The band ``f_ref`` is good for, common to ``drives`` (the narrowest: the highest low edge, the lowest
+    high edge), from each drive's ``meta["references"]["f_ref"]["band_hz"]``; a drive whose meta lacks it is
+    taken at :data:`DEFAULT_F_REF_BAND`, which the note says. BadInput naming the drive for a malformed band."""
+    lo, hi, note = 0.0, float("inf"), None
+    for i, d in enumerate(drives):
+        ref = ((d.meta or {}).get("references") or {}).get(F_REF) or {}
+        band = ref.get("band_hz") if isinstance(ref, dict) else None
+        if band is None:
+            band = DEFAULT_F_REF_BAND
+            note = note or (f"{drive_name(d, i)}: meta lacks references.f_ref.band_hz; f_ref taken as good in "
+                            f"[{DEFAULT_F_REF_BAND[0]:g}, {DEFAULT_F_REF_BAND[1]:g}] Hz")
+        try:
+            b_lo, b_hi = (float(v) for v in band)
+        except (TypeError, ValueError):
+            raise BadInput(f"references.f_ref.band_hz {band!r} is not [lo, hi] in Hz", source=drive_name(d, i),
+                           field="meta references.f_ref.band_hz") from None
+        if not (0 <= b_lo < b_hi):
+            raise BadInput(f"references.f_ref.band_hz {band!r} must be 0 <= lo < hi (Hz)", source=drive_name(d, i),
+                           field="meta references.f_ref.band_hz")
+        lo, hi = max(lo, b_lo), min(hi, b_hi)
+    if not lo < hi:
+        raise BadInput(f"the drives' f_ref bands do not overlap ([{lo:g}, {hi:g}] Hz)", source=drive_name(drives[0], 0),
+                       field="meta references.f_ref.band_hz")
+    return (lo, hi), note
 
 
 def blocks(n: int, fractions=DEFAULT_FRACTIONS) -> tuple[slice, slice, slice]:
@@ -185,11 +235,13 @@ def drive_name(drive, i: int) -> str:
 
 
 def make_parts(drive, i: int, spec, columns: Columns, axes: tuple[str, ...], fractions,
-               *, skip_warmup: bool = True, ends_s: float = 0.0) -> tuple[Part, Part, Part]:
+               *, skip_warmup: bool = True, ends_s: float = 0.0, split=None) -> tuple[Part, Part, Part]:
     """Features and targets of one drive, cut into (train, val, test) parts; ``columns`` from
     :func:`truth_columns` for the call's drives. ``ends_s`` > 0 with the encoder as the target leaves
     the first and last ``ends_s`` seconds out of the training and validation parts
-    (:func:`encoder_ends`)."""
+    (:func:`encoder_ends`). ``split``: explicit (train, val, test) row indices in place of the
+    chronological ``fractions`` (a cross-validation fold, :mod:`accelcal.calib.folds`); the first
+    ``spec.max_delay`` rows, whose delayed inputs are padding, are left out of all three."""
     where = drive_name(drive, i)
     raw_cols = [f"a_raw_{a}" for a in axes]
     check_columns(drive, ["t", *columns.target, *columns.truth, *raw_cols, *spec.required_columns(drive)], where=where)
@@ -201,7 +253,14 @@ def make_parts(drive, i: int, spec, columns: Columns, axes: tuple[str, ...], fra
     usable = usable_for(drive, spec, axes)
     ends = encoder_ends(drive, columns, ends_s)
     out = []
-    for k, sl in enumerate(blocks(drive.n, fractions)):
+    cuts = blocks(drive.n, fractions) if split is None else [np.asarray(r, dtype=np.int64) for r in split]
+    for k, sl in enumerate(cuts):
+        if not isinstance(sl, slice):
+            sl = sl[sl >= spec.max_delay]
+            keep = usable if ends is None or k == 2 else (ends if usable is None else usable & ends)
+            sl = sl if keep is None else sl[keep[sl]]
+            out.append(Part(X[sl], T[sl], E[sl], R[sl], t[sl], i, sl))
+            continue
         if k == 0 and skip_warmup and spec.max_delay:
             # the first rows have padded (not real) delayed inputs: do not train on them
             sl = slice(min(sl.start + spec.max_delay, sl.stop), sl.stop)

@@ -83,6 +83,13 @@ class CalibrationReport:
                f"{'floor_bl':>9} {'rmse/ff':>8} {'rmse/fp':>8} {'reduct%':>8} {'max':>8} {'iters':>6} {'sec':>7} {'truth_rms':>9} " \
                f"{'noise':>8} {'out_env%':>8} {'sigma':>8} {'cov2s':>6}  stop"
         truth = f"scored against: {self.info.get('scored_against')} ({', '.join(self.info.get('truth_columns', []))})"
+        band = self.info.get("band_hz")
+        if band:
+            truth += (f" in [{band[0]:g}, {'inf' if band[1] is None else format(band[1], 'g')}] Hz: output, raw and "
+                      f"reference through the same filter ({self.info.get('band_filter')})")
+        if self.info.get("fit_band_hz"):
+            fb = self.info["fit_band_hz"]
+            truth += f"; fitted in [{fb[0]:g}, {fb[1]:g}] Hz (regressor and target band-limited before the fit)"
         lines = [f"reference: {self.reference}   features: {self.feature_spec.get('name')}   "
                  f"train/val/test rows: {self.info.get('n_train')}/{self.info.get('n_val')}/"
                  f"{self.info.get('n_test')}  (m/s^2)", truth]

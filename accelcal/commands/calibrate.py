@@ -10,11 +10,14 @@ from accelcal.calib.lm_options import LMOptions
 from accelcal.calib.online import METHODS as ONLINE_METHODS
 from accelcal.calib.online import check_method
 from accelcal.calib.signals import STANDARD_GRAVITY
-from accelcal.calib.protocol import parse_axes
+from accelcal.calib.protocol import parse_axes, truth_columns
 from accelcal.calib.registry import TRAINERS, parse_trainers, titles
 from accelcal.core.errors import BadInput
 from accelcal.core.units import G0
 from accelcal.core.vocab import REFERENCES, TIMINGS
+
+#: folds of ``--folds auto`` for one real drive (:data:`accelcal.calib.folds.DEFAULT_FOLDS`, which imports scipy)
+DEFAULT_FOLDS = 5
 
 #: trainlm's parameters (MATLAB ``net.trainParam``) as flags, with their help; the defaults shown are
 #: :class:`accelcal.calib.lm_options.LMOptions`'s (trainlm's: :func:`_knob_help`).
@@ -131,6 +134,23 @@ def add_arguments(p):
                    help="with --reference encoder (refused with another): seconds at each end of every training "
                         "drive left out of "
                         "training (default 1: the encoder's smoothing derivative is off there; 0 keeps them)")
+    p.add_argument("--folds", default="auto", metavar="K|auto|off",
+                   help="blocked cross-validation over time: the drive cut into K contiguous blocks, each the test "
+                        "block of one fit on the others less a guard (the model's taps and the band filter's reach) "
+                        "each side; per trainer and axis the K test RMSEs, their mean and a 95 %% Student-t CI. "
+                        f"auto (default): {DEFAULT_FOLDS} for ONE real drive (scored against f_ref) without --test, "
+                        "else off; off: the single 70/15/15 split")
+    p.add_argument("--fit-band", default=None, metavar="LO,HI",
+                   help="band-limit the training regressor and target to LO-HI Hz (the same zero-phase filter as the "
+                        "scoring) before the fit: a reference good only in a band is fitted where the raw output's "
+                        "vibration does not sit in the regressor (errors in variables attenuate a plain fit's gain); "
+                        "LO > 0 also takes the constant from the raw output")
+    p.add_argument("--score-band", default=None, metavar="LO,HI",
+                   help="a drive scored against f_ref: score in LO-HI Hz (within f_ref's band) in place of f_ref's own")
+    p.add_argument("--constant", default="reference", choices=("reference", "raw"),
+                   help="where a fitted map's constant comes from: the reference (default) or the raw output (the "
+                        "gains fitted to the reference; for a reference whose DC is not the sensor's: the wheels do "
+                        "not see the mount's pitch or the road's grade)")
     p.add_argument("--level", default="none", choices=("none", "gyro"),
                    help="with --reference encoder: gyro levels the encoder's acceleration by the pitch the part's "
                         "gyro gives (a_enc - g sin(pitch), leaky-integrated y rate), so the fitted scale does not "
@@ -283,6 +303,10 @@ def run(args):
                        "nothing (give several drives, or drop it)", field="--no-drive-offsets")
     test = load_drives(args.test, args.map) if args.test else None
 
+    folds = parse_folds(args, train, test)
+    if folds:
+        return _run_folds(args, train, folds, hidden, options, turn_on)
+
     from accelcal.calib.api import calibrate
     from accelcal.calib.plots import plot_regression
     from accelcal.evaluate.datasheet import drive_turn_on_sigma
@@ -298,7 +322,7 @@ def run(args):
                          floor=oracle_floor, timing=args.timing, allow_other_unit=args.allow_other_unit,
                          turn_on_sigma=turn_on, online=args.online, gravity=gravity,
                          drive_offsets=not args.no_drive_offsets, allow_same_drive=args.allow_same_drive,
-                         encoder_ends_s=args.encoder_ends, level=args.level), train)
+                         encoder_ends_s=args.encoder_ends, level=args.level, **_band_options(args)), train)
                for s in seeds]
     report = reports[0]   # the first seed's: its model is saved, plotted and recorded
     summary = aggregate(reports, [{"seed": s} for s in seeds])
@@ -333,6 +357,79 @@ def run(args):
         out["info"]["turn_on_warning"] = note
     out["table"] = report.table() if len(seeds) == 1 else summary.table()
     out["offsets_table"] = offsets_table(report.info.get("offsets"))
+    return out
+
+
+def _band_options(args) -> dict:
+    """``--fit-band``, ``--score-band`` and ``--constant`` as calibrate()'s keywords (bands parsed, checked)."""
+    from accelcal.calib.inband import parse_band
+    return {"fit_band": None if args.fit_band is None else parse_band(args.fit_band, "--fit-band"),
+            "score_band": None if args.score_band is None else parse_band(args.score_band, "--score-band"),
+            "constant": args.constant}
+
+
+def parse_folds(args, train, test) -> int | None:
+    """``--folds``: the number of folds, or None for the single chronological split. ``auto``: folds for ONE
+    training drive scored against f_ref (a real drive) and no --test. BadInput for a count below 2 (the check
+    against the drive's rows is :func:`accelcal.calib.folds.check_folds`'s), a word that is neither, or
+    folds beside what needs one model (--save, --plot, --rerun, --plot-regression, repeats)."""
+    text = str(args.folds).strip()
+    where = str(train[0].path) if train and train[0].path else None
+    if text == "off":
+        return None
+    if text == "auto":
+        if len(train) != 1 or test:
+            return None
+        cols = truth_columns(args.reference, parse_axes(args.axes), args.timing, train, level=args.level)
+        if cols.band_hz is None:
+            return None
+        k = DEFAULT_FOLDS
+        given = [f for f, v in _one_model_flags(args) if v]
+        if given:
+            raise BadInput(f"{given[0]} needs one model, and one real drive is cross-validated by default ({k} folds, "
+                           f"{k} models): add --folds off to fit the single 70/15/15 split", source=where, field=given[0])
+    else:
+        try:
+            k = int(text)
+        except ValueError:
+            raise BadInput(f"{text!r} is not a number of folds, auto or off", source=where, field="--folds") from None
+        if k < 2:
+            raise BadInput(f"{k} fold(s): a cross-validation needs at least 2 (each block tested by a fit on the "
+                           "others); --folds off for the single chronological split", source=where, field="--folds")
+        if test:
+            raise BadInput("--folds cuts the training drive into test blocks; --test drives are a separate test: "
+                           "give one or the other", source=where, field="--folds")
+        given = [f for f, v in _one_model_flags(args) if v]
+        if given:
+            raise BadInput(f"{given[0]} needs one model; --folds {k} fits {k}: drop one of them", source=where,
+                           field=given[0])
+    if len(train) != 1:
+        raise BadInput(f"a blocked cross-validation cuts ONE drive; {len(train)} are given (--folds off)",
+                       source=where, field="--folds")
+    from accelcal.calib.folds import check_folds
+    return check_folds(k, train[0].n, where or "DRIVE")
+
+
+def _one_model_flags(args):
+    return (("--save", args.save), ("--plot", args.plot), ("--rerun", args.rerun),
+            ("--plot-regression", args.plot_regression), ("--repeat", args.repeat), ("--seeds", args.seeds))
+
+
+def _run_folds(args, train, k: int, hidden, options, turn_on) -> dict:
+    """The blocked cross-validation (:func:`accelcal.calib.folds.calibrate_folds`): its JSON and table."""
+    from accelcal.calib import folds as _folds
+    from accelcal.calib.api import calibrate
+
+    gravity = parse_gravity(args.gravity, train)
+    report = _folds.calibrate_folds(
+        train, k, calibrate, trainers=args.trainer, reference=args.reference, features=args.features,
+        axes=args.axes, seed=args.seed, device=args.device, hidden=hidden, options=options, timing=args.timing,
+        turn_on_sigma=None if turn_on == "auto" else turn_on, online=args.online, gravity=gravity,
+        drive_offsets=not args.no_drive_offsets, encoder_ends_s=args.encoder_ends, level=args.level,
+        **_band_options(args))
+    out = report.to_dict()
+    out["table"] = _folds.table(report)
+    out["offsets_table"] = None
     return out
 
 

@@ -13,9 +13,10 @@ AXES = ("x", "y", "z")
 TRUTH_MODES = ("kinematic", "dynamic")
 
 #: What a calibrator is trained against (``accelcal.calib.protocol``): the true specific force
-#: (``truth``), the true kinematic acceleration (``kinematic``), or the wheel-encoder-derived
-#: longitudinal acceleration (``encoder``, the paper's practical reference).
-REFERENCES = ("truth", "kinematic", "encoder")
+#: (``truth``), the true kinematic acceleration (``kinematic``), the wheel-encoder-derived
+#: longitudinal acceleration (``encoder``, the paper's practical reference), or a real drive's fused
+#: pose's specific force (``pose``: the ``f_ref_*`` columns, a reference good in its band, never truth).
+REFERENCES = ("truth", "kinematic", "encoder", "pose")
 
 #: Which truth a calibration is trained on and scored against (``accelcal.calib.protocol``):
 #: ``band`` the truth through the sensor's own linear chain (``f_band``/``a_band``, what a

@@ -40,7 +40,27 @@ def fit(trainer: Trainer, prep: Prepared) -> tuple[CalibrationModel, float]:
         model.offset_temp = prep.offset_temp if model.map.reads_features else None
         if ctx.groups is not None:
             _fit_offsets(model, prep)
+        if prep.opts.constant == "raw" or (prep.opts.fit_band is not None and prep.opts.fit_band[0] > 0):
+            _raw_constant(model, prep)
     return model, seconds
+
+
+def _raw_constant(model: CalibrationModel, prep: Prepared) -> None:
+    """``constant="raw"``: the gains from the reference, the constant from the raw output. A reference whose DC
+    is not the sensor's (the wheels do not see the mount's pitch or the road's grade: a_enc lacks g sin of
+    both) would otherwise put its own DC into the output. Also always for a map fitted in a band without DC
+    (``fit_band`` with a low edge above 0): its fitted constant is the intercept of zero-mean data, and
+    through its gains it would pass the other axes' DC (z's 9.8 m/s^2) to every output. The constant is set
+    so that the output's mean on the (unfiltered) training rows equals the raw axes' mean there;
+    ``info["raw_constant"]`` the shift."""
+    axes = prep.opts.axes
+    parts = [p for p in prep.blocks.train_parts if len(p.t)]
+    X = np.concatenate([model.inputs(prep.train[p.drive])[p.rows] for p in parts], axis=0)
+    raw = np.concatenate([prep.train[p.drive].stack("a_raw")[p.rows][:, ["xyz".index(a) for a in axes]]
+                          for p in parts], axis=0)
+    shift = raw.mean(axis=0) - model.predict_inputs(X).mean(axis=0)
+    model.shift_output(shift)
+    model.info["raw_constant"] = {"shift": shift.tolist()}
 
 
 def _fit_offsets(model: CalibrationModel, prep: Prepared) -> None:

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import time
 
+from accelcal.calib import inband
 from accelcal.calib.model import CalibrationModel
 from accelcal.calib.protocol import drive_name, encoder_ends, masked_rows
 from accelcal.calib.report import FLOOR_KEYS, CalibrationReport
 from accelcal.calib.stages.prepare import Prepared
+from accelcal.calib.stages.score import band_json
 
 
 def report(prep: Prepared, rows: list[dict], models: dict[str, CalibrationModel], predictions: dict,
@@ -19,10 +21,13 @@ def report(prep: Prepared, rows: list[dict], models: dict[str, CalibrationModel]
     tr, va, te = blocks.tr, blocks.va, blocks.te
     info = {"n_train": len(tr["t"]), "n_val": len(va["t"]), "n_test": len(te["t"]), "fractions": list(prep.fractions),
             "network": list(net.sizes), "skip": net.skip, "n_params": net.n_params, "seed": int(opts.seed),
-            "device": str(opts.device), "test_drives": "separate" if test else "last block",
+            "device": str(opts.device), "test_drives": "separate" if test else ("fold" if opts.split is not None else "last block"),
             "timing": columns.timing, "scored_against": columns.scored_against,
             "truth_columns": list(columns.truth), "target_columns": list(columns.target),
             "truth_note": columns.note, "sample_rate_hz": prep.rate,
+            "band_hz": band_json(prep.score_band), "reference_band_hz": band_json(columns.band_hz),
+            "band_filter": None if prep.score_band is None else inband.describe(),
+            "fit_band_hz": band_json(opts.fit_band), "constant": opts.constant, "split": "fold" if opts.split is not None else "fractions",
             "units": [list(u) for u in prep.units], "allow_other_unit": bool(opts.allow_other_unit),
             "same_drive": [list(p) for p in prep.same],
             "masked_rows": {k: v for k, v in ((drive_name(d, i), masked_rows(d, spec, axes))

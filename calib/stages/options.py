@@ -15,6 +15,7 @@ import torch
 
 from accelcal.core.errors import BadInput
 
+from accelcal.calib import inband
 from accelcal.calib import levelling as _levelling
 from accelcal.calib import online as _online
 from accelcal.calib.protocol import ENCODER_ENDS_S, parse_axes, truth_columns
@@ -22,6 +23,10 @@ from accelcal.calib.registry import TRAINERS, parse_trainers
 from accelcal.calib.report import Floor
 from accelcal.calib.signals import STANDARD_GRAVITY
 from accelcal.calib.trainer import Trainer
+
+
+#: where a fitted map's constant comes from (``constant``)
+CONSTANTS = ("reference", "raw")
 
 
 @dataclass(frozen=True)
@@ -103,6 +108,20 @@ class CalibrateOptions:
         left out of training and validation (:func:`accelcal.calib.protocol.encoder_ends`); None: 1 s
         (``ENCODER_ENDS_S``), 0 keeps them; ``info["encoder_ends"]``. A value with another reference is
         refused (BadInput on ``--encoder-ends``): it would do nothing.
+    split : explicit (train, val, test) row indices of the ONE training drive (no ``test``) in place of the
+        chronological fractions: a fold of the blocked cross-validation (:mod:`accelcal.calib.folds`).
+    score_band : (lo, hi) Hz: a drive scored against ``f_ref`` is scored in this band in place of f_ref's own
+        (it must lie within it; :mod:`accelcal.calib.inband`); None: f_ref's band.
+    fit_band : (lo, hi) Hz: the training (and validation) regressor and target band-limited by the same
+        zero-phase filter before the fit (:mod:`accelcal.calib.inband`): a reference good only in a band
+        (the wheels', a pose's) is regressed on the raw output in that band, where the raw output's
+        vibration does not sit in the regressor (errors in variables: a plain least-squares gain on a
+        vibrating regressor is attenuated by var(a) / (var(a) + var(vibration))); a low edge above 0 also
+        keeps the constant the reference cannot see (a mount's pitch) out of the fit. None: off.
+    constant : ``reference`` (default): the map's constant fitted to the reference with its gains; ``raw``:
+        the gains fitted to the reference, the constant set so the output's mean on the training rows is the
+        raw output's (:func:`accelcal.calib.stages.fit._raw_constant`): for a reference whose DC is not the
+        sensor's (the wheels see neither the mount's pitch nor the road's grade).
     level : ``none`` | ``gyro``: with ``reference="encoder"``, level the encoder's acceleration by the pitch
         the drive's gyro gives (:mod:`accelcal.calib.levelling`): trained on that specific force estimate
         and scored against the specific force (``info["level"]`` says what it removed per drive).
@@ -130,6 +149,10 @@ class CalibrateOptions:
     allow_same_drive: bool = False
     encoder_ends_s: float | None = None
     level: str = "none"
+    split: Any = None
+    score_band: Any = None
+    fit_band: Any = None
+    constant: str = "reference"
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -157,8 +180,13 @@ class CalibrateOptions:
         hidden = tuple(int(h) for h in self.hidden)
         if any(h < 1 for h in hidden):
             raise BadInput(f"hidden layer sizes must be >= 1, got {list(hidden)}", field="hidden")
+        if self.constant not in CONSTANTS:
+            raise BadInput(f"{self.constant!r} is not one of {', '.join(CONSTANTS)}", field="--constant")
+        score_band = None if self.score_band is None else inband.check_band(self.score_band, "--score-band")
+        fit_band = None if self.fit_band is None else inband.check_band(self.fit_band, "--fit-band")
         return replace(self, trainers=names, online=online, axes=axes, device=device, level=level,
-                       encoder_ends_s=ends_s, hidden=hidden, skip=True if self.skip is None else bool(self.skip))
+                       encoder_ends_s=ends_s, hidden=hidden, skip=True if self.skip is None else bool(self.skip),
+                       score_band=score_band, fit_band=fit_band)
 
     @property
     def chosen(self) -> list[Trainer]:

@@ -6,7 +6,7 @@ only, ONE network and ONE set of initial weights every network trainer starts fr
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -16,6 +16,7 @@ from accelcal.core.errors import BadInput
 from accelcal.core.record import calib_view
 
 from accelcal.calib import drive_offsets as _offsets
+from accelcal.calib import inband
 from accelcal.calib import levelling as _levelling
 from accelcal.calib import online as _online
 from accelcal.calib.features import FeatureSpec, MinMax, resolve
@@ -23,7 +24,8 @@ from accelcal.calib.linear_part import fir_params
 from accelcal.calib.lsq import Problem
 from accelcal.calib.network import MLP, init_output_lsq, init_weights
 from accelcal.calib.protocol import (DEFAULT_FRACTIONS, FRACTIONS_WITH_TEST, Columns, Part, check_columns, concat,
-                                     drive_name, encoder_ends, make_parts, masked_rows, truth_columns)
+                                     drive_name, encoder_ends, make_parts, masked_rows, sample_rate,
+                                     truth_columns)
 from accelcal.calib.registry import TRAINERS
 from accelcal.calib.stages import inputs
 from accelcal.calib.stages.options import CalibrateOptions
@@ -71,6 +73,7 @@ class Prepared:
     offset_temp: dict | None        # their temperature terms: {axis: [slope, reference]}
     turn_on: np.ndarray | None      # the datasheet's turn-on sigma per axis
     new_offset: np.ndarray | None   # what a new power-up is off by: turn_on sqrt(1 + 1/K)
+    score_band: tuple | None = None  # Hz: the test rows scored in this band (a drive scored against f_ref)
 
 
 def prepare(train: Sequence, test: Sequence | None, opts: CalibrateOptions) -> Prepared:
@@ -102,7 +105,16 @@ def prepare(train: Sequence, test: Sequence | None, opts: CalibrateOptions) -> P
         inputs.check_test_rates(train, test or [], rate)
     units = inputs.check_units(train, test or [], opts.allow_other_unit)
     same = inputs.same_drives(train, test or [], opts.allow_same_drive)
-    blocks = _cut(train, test, spec, columns, axes, fr, opts.encoder_ends_s)
+    if opts.split is not None and (len(train) != 1 or test):
+        raise BadInput("an explicit split (a cross-validation fold) cuts one training drive and takes no --test",
+                       source=drive_name(train[0], 0), field="--folds")
+    score_band = _score_band(columns, opts, train)
+    if opts.fit_band is not None and rate is None:
+        raise BadInput("--fit-band needs the drive's sample rate (a column t)", source=drive_name(train[0], 0),
+                       field="--fit-band")
+    blocks = _cut(train, test, spec, columns, axes, fr, opts.encoder_ends_s, opts.split)
+    if opts.fit_band is not None:
+        blocks = _fit_band(blocks, opts.fit_band, rate)
     # With skip connections the network is a residual one on a linear calibration: the skip
     # part is the least-squares linear fit on all inputs, held fixed, and carries the
     # extrapolation; the hidden units, held to the training envelope, model what is left
@@ -122,7 +134,38 @@ def prepare(train: Sequence, test: Sequence | None, opts: CalibrateOptions) -> P
     k_drives = len(_offsets.groups(train, blocks.train_parts))
     new_offset = None if turn_on is None else turn_on * np.sqrt(1.0 + 1.0 / max(k_drives, 1))
     return Prepared(opts, train, test, truth_train, truth_test, levelled, columns, spec, trainer_options, fr, rate, units, same,
-                    blocks, net, ctx, extension, offsets, offset_temp, turn_on, new_offset)
+                    blocks, net, ctx, extension, offsets, offset_temp, turn_on, new_offset, score_band)
+
+
+def _score_band(columns: Columns, opts: CalibrateOptions, train) -> tuple | None:
+    """The band the test rows are scored in: ``opts.score_band`` where given (within f_ref's band), else
+    f_ref's; None for a drive not scored against f_ref (BadInput for a ``score_band`` there)."""
+    if columns.band_hz is None:
+        if opts.score_band is not None:
+            raise BadInput("--score-band scores against f_ref in a band; these drives are not scored against f_ref",
+                           source=drive_name(train[0], 0), field="--score-band")
+        return None
+    if opts.score_band is None:
+        return tuple(columns.band_hz)
+    lo, hi = opts.score_band
+    if lo < columns.band_hz[0] or hi > columns.band_hz[1]:
+        raise BadInput(f"[{lo:g}, {hi:g}] Hz reaches outside f_ref's band [{columns.band_hz[0]:g}, "
+                       f"{columns.band_hz[1]:g}] Hz, where the reference is not good", source=drive_name(train[0], 0),
+                       field="--score-band")
+    return (lo, hi)
+
+
+def _fit_band(blocks: Blocks, band, rate: float) -> Blocks:
+    """``blocks`` with the training and validation parts' features, targets and raw axes band-limited
+    (:func:`accelcal.calib.inband.limit`, each contiguous run on its own); the test parts as they are."""
+    def limited(parts):
+        out = []
+        for p in parts:
+            runs = inband.part_runs([p])
+            out.append(replace(p, **{k: inband.limit(getattr(p, k), runs, band, rate) for k in ("X", "T", "raw")}))
+        return out
+    tr, va = limited(blocks.train_parts), limited(blocks.val_parts)
+    return replace(blocks, train_parts=tr, val_parts=va, tr=concat(tr), va=concat(va))
 
 
 def _trainer_options(chosen: Sequence[Trainer], options: Mapping | None) -> dict[str, Any]:
@@ -134,9 +177,11 @@ def _trainer_options(chosen: Sequence[Trainer], options: Mapping | None) -> dict
     return {t.name: t.make_options(options.get(t.name)) for t in chosen}
 
 
-def _cut(train, test, spec: FeatureSpec, columns: Columns, axes, fractions, ends_s: float = 0.0) -> Blocks:
-    """Features and targets of every drive, cut into blocks (separate ``test`` drives: all their rows)."""
-    parts = [make_parts(d, i, spec, columns, axes, fractions, ends_s=ends_s) for i, d in enumerate(train)]
+def _cut(train, test, spec: FeatureSpec, columns: Columns, axes, fractions, ends_s: float = 0.0,
+         split=None) -> Blocks:
+    """Features and targets of every drive, cut into blocks (separate ``test`` drives: all their rows;
+    ``split``: explicit rows of the one training drive)."""
+    parts = [make_parts(d, i, spec, columns, axes, fractions, ends_s=ends_s, split=split) for i, d in enumerate(train)]
     if test:
         test_parts = [make_parts(d, j, spec, columns, axes, (1.0, 0.0, 0.0), skip_warmup=False)[0]
                       for j, d in enumerate(test)]
@@ -207,7 +252,7 @@ def _context(net: MLP, blocks: Blocks, train, spec: FeatureSpec, opts: Calibrate
         raise BadInput(f"initial weights have shape {tuple(p0.shape)}, expected ({net.n_params},)", field="p0")
     ctx = FitContext(trainer="", axes=opts.axes, reference=opts.reference, feature_spec=spec.to_dict(), net=net,
                      p0=p0, train=train_problem, val=val_problem, x_norm=x_norm, y_norm=y_norm, targets=tr["T"],
-                     raw3=functools.cache(lambda: _raw3(train, blocks.train_parts)), groups=lab)
+                     raw3=functools.cache(lambda: _raw3(train, blocks.train_parts, opts.fit_band)), groups=lab)
     return ctx, extension
 
 
@@ -225,10 +270,14 @@ def _extension_slope(net: MLP, spec: FeatureSpec, train_problem: Problem, lab=No
     return L
 
 
-def _raw3(drives, train_parts: Sequence[Part]) -> np.ndarray:
-    """3-axis raw output of the training rows (the linear calibration uses all three axes)."""
+def _raw3(drives, train_parts: Sequence[Part], fit_band=None) -> np.ndarray:
+    """3-axis raw output of the training rows (the linear calibration uses all three axes), band-limited
+    as the other training inputs with ``fit_band``."""
     out = []
     for d, p in zip(drives, train_parts):
         check_columns(d, ["a_raw_x", "a_raw_y", "a_raw_z"], where=drive_name(d, p.drive))
-        out.append(d.stack("a_raw")[p.rows])
+        r = d.stack("a_raw")[p.rows]
+        if fit_band is not None:
+            r = inband.limit(r, inband.part_runs([p]), fit_band, sample_rate(d))
+        out.append(r)
     return np.concatenate(out, axis=0)

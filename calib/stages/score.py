@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 
-from accelcal.calib import metrics, uncertainty
+from accelcal.calib import inband, metrics, uncertainty
 from accelcal.calib.model import CalibrationModel
 from accelcal.calib.protocol import Columns
 from accelcal.calib.report import FLOOR_KEYS, NEGLIGIBLE, OPTIONAL_FLOOR_KEYS, Floor
@@ -28,28 +28,43 @@ def score(name: str, model: CalibrationModel, pred: np.ndarray, std: np.ndarray 
     columns, te, axes = prep.columns, prep.blocks.te, prep.opts.axes
     model.info["truth"] = {"timing": columns.timing, "target": list(columns.target),
                            "scored_against": columns.scored_against}
-    cal = metrics.rmse(te["E"], pred)
-    raw = metrics.rmse(te["E"], te["raw"])
-    mx = metrics.max_error(te["E"], pred)
-    cover = None if std is None else uncertainty.coverage(te["E"], pred, std)
+    E, R = te["E"], te["raw"]
+    if prep.score_band is not None:
+        # against f_ref in its band: the truth, the output and the raw output through the same zero-phase
+        # filter, each contiguous run of test rows on its own (accelcal.calib.inband)
+        runs = inband.part_runs(prep.blocks.test_parts)
+        E, pred, R = (inband.limit(v, runs, prep.score_band, prep.rate) for v in (E, pred, R))
+    cal = metrics.rmse(E, pred)
+    raw = metrics.rmse(E, R)
+    # the same in-band error less its mean over the test rows: what is left once the constant is not scored
+    # (a mount's pitch, which a wheel reference cannot see, is a constant)
+    ac = None if prep.score_band is None else ((pred - E).std(axis=0), (R - E).std(axis=0))
+    mx = metrics.max_error(E, pred)
+    cover = None if std is None else uncertainty.coverage(E, pred, std)
     rows = [{"trainer": name, "axis": a, "rmse": float(cal[k]), "raw_rmse": float(raw[k]),
              "reduction_pct": finite(metrics.reduction_pct(raw[k], cal[k])),
              "floor_static": None, "floor_filtered": None, "max_error": float(mx[k]),
              "iterations": int(model.iterations), "seconds": float(seconds), "stop_reason": model.stop_reason,
-             "scored_against": columns.scored_against,
+             "scored_against": columns.scored_against, "band_hz": band_json(prep.score_band),
              "out_of_envelope_pct": None if env is None else float(env["pct"]),
              "out_of_envelope_inputs": None if env is None else env["inputs"],
              "sigma_mean": None if std is None else finite(std[:, k].mean()),
              "coverage_2sigma": None if cover is None else finite(cover[k])} for k, a in enumerate(axes)]
-    split = envelope_split(te["E"], pred, None if env is None else env["rows"])
+    split = envelope_split(E, pred, None if env is None else env["rows"])
     # a residual network replaced by its own linear part (calib/linear_part.py): its row is that closed form's,
     # and the table says so (an LM row equal to fir's to every digit read as a tie of two methods)
     kept = (model.info.get("linear_part") or {}).get("chosen")
     for k, r in enumerate(rows):
         r["online"] = method_for(model, prep)
+        r["rmse_ac"], r["raw_rmse_ac"] = (None, None) if ac is None else (float(ac[0][k]), float(ac[1][k]))
         r["model_kept"] = kept
         r["rmse_in_envelope"], r["rmse_out_of_envelope"] = split[0][k], split[1][k]
     return rows
+
+
+def band_json(band) -> list | None:
+    """A band as JSON: [lo, hi] Hz, hi None for no upper edge; None when not scored in a band."""
+    return None if band is None else [float(band[0]), float(band[1]) if np.isfinite(band[1]) else None]
 
 
 def envelope_split(E: np.ndarray, pred: np.ndarray, outside: np.ndarray | None) -> tuple[list, list]:
