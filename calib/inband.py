@@ -15,7 +15,12 @@ phase, magnitude |H(f)|^2, so -6.02 dB (gain 1/2) at each edge and an effective 
 zero-phase forward-backward filtering; Gustafsson, IEEE Trans. Signal Processing 44(4), 1996, on its
 initial conditions). The sample rate is the drive's nominal one (1 / median step of ``t``: a phone's
 accelerometer is irregular-ish, 9.58 +/- 0.3 ms on comma2k19, which the filter treats as uniform).
-Each contiguous run of rows is filtered on its own: no sample of one block reaches another.
+Each contiguous run of rows is filtered on its own: no sample of one block reaches another. A run's ends
+carry the filter's start-up transient (the odd extension at the ends does not continue out-of-band
+vibration: a 25-37 Hz shake of 0.5 m/s^2 leaves 0.09 m/s^2 RMS in band over a 6 s run, 0.89 at the
+edge), so a score is taken on each run's INTERIOR (:func:`interior`): the rows farther than
+:func:`span_s` from either end, whose filtered value the run's own rows determine to 99.9 % of the
+impulse response's energy.
 """
 from __future__ import annotations
 
@@ -119,6 +124,21 @@ def span_s(band, rate: float, energy: float = SPAN_ENERGY) -> float:
         k += 1
         acc += e[c - k] + e[c + k]
     return k / rate
+
+
+def interior(runs, trim: int, n: int) -> np.ndarray:
+    """Boolean mask over ``n`` rows: the rows of ``runs`` at least ``trim`` rows from their run's ends."""
+    keep = np.zeros(n, dtype=bool)
+    for r in runs:
+        a, b = r.start + trim, r.stop - trim
+        if b > a:
+            keep[a:b] = True
+    return keep
+
+
+def trim_rows(band, rate: float) -> int:
+    """The rows :func:`interior` leaves out at each end of a run: :func:`span_s` in rows, rounded up."""
+    return int(math.ceil(span_s(band, rate) * rate - 1e-9))
 
 
 def runs_of(rows) -> list[slice]:

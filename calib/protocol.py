@@ -168,8 +168,7 @@ def reference_band(drives) -> tuple[tuple[float, float], str | None]:
     taken at :data:`DEFAULT_F_REF_BAND`, which the note says. BadInput naming the drive for a malformed band."""
     lo, hi, note = 0.0, float("inf"), None
     for i, d in enumerate(drives):
-        ref = ((d.meta or {}).get("references") or {}).get(F_REF) or {}
-        band = ref.get("band_hz") if isinstance(ref, dict) else None
+        band = _listed_band(d.meta or {})
         if band is None:
             band = DEFAULT_F_REF_BAND
             note = note or (f"{drive_name(d, i)}: meta lacks references.f_ref.band_hz; f_ref taken as good in "
@@ -187,6 +186,21 @@ def reference_band(drives) -> tuple[tuple[float, float], str | None]:
         raise BadInput(f"the drives' f_ref bands do not overlap ([{lo:g}, {hi:g}] Hz)", source=drive_name(drives[0], 0),
                        field="meta references.f_ref.band_hz")
     return (lo, hi), note
+
+
+def _listed_band(meta) -> object:
+    """``band_hz`` of the f_ref entry of ``meta["references"]``: the keyed form ``{"f_ref": {...}}`` or a
+    list of ``{name, columns, band_hz}`` (the entry whose columns are ``f_ref_*``); None where absent."""
+    listed = meta.get("references")
+    if isinstance(listed, dict):
+        ref = listed.get(F_REF)
+        return ref.get("band_hz") if isinstance(ref, dict) else None
+    if isinstance(listed, (list, tuple)):
+        for ref in listed:
+            cols = ref.get("columns") if isinstance(ref, dict) else None
+            if isinstance(cols, (list, tuple)) and any(str(c).startswith(f"{F_REF}_") for c in cols):
+                return ref.get("band_hz")
+    return None
 
 
 def blocks(n: int, fractions=DEFAULT_FRACTIONS) -> tuple[slice, slice, slice]:

@@ -113,10 +113,33 @@ def _road_lines(ex) -> list[str]:
     return lines
 
 
+def _recording_lines(rec) -> list[str]:
+    """A real drive's references with their bands, its GNSS fixes and CAN latency (one line each)."""
+    def band(b):
+        return "band unknown" if not b else f"band [{b[0]:g}, {b[1]:g}] Hz"
+
+    refs = "; ".join(f"{r['name']} ({', '.join(r['columns'])}, {band(r.get('band_hz'))}"
+                     + (f", {r['source']}" if r.get("source") else "") + ")" for r in rec["references"])
+    lines = [f"  references   {refs or 'none'}"]
+    if rec.get("gnss_fixes") is not None:
+        lines.append(f"  GNSS         {rec['gnss_fixes']} fixes ({rec['gnss_rate_hz']:.1f} Hz)"
+                     + (f", receiver {rec['gnss_receiver']}" if rec.get("gnss_receiver") else ""))
+    lat = rec.get("can_latency_s")
+    if isinstance(lat, (int, float)):
+        applied = rec.get("can_latency_applied") or 0.0
+        lines.append(f"  CAN latency  {1e3 * lat:.0f} ms estimated, {1e3 * applied:.0f} ms applied")
+    return lines
+
+
 def render(result) -> str:
     lines = []
     for s in result["drives"]:
-        lines.append(f"{s['path']}: scenario {s['scenario']!r} seed {s['seed']} truth {s['truth_mode']}")
+        rec = s.get("recording")
+        if rec:
+            lines.append(f"{s['path']}: real drive, format {rec['format']}"
+                         + (f", segment {rec['segment']}" if rec.get("segment") else "") + " (no truth)")
+        else:
+            lines.append(f"{s['path']}: scenario {s['scenario']!r} seed {s['seed']} truth {s['truth_mode']}")
         dist = s.get("distance_m")
         lines.append(f"  duration {s['duration_s']:.1f} s, {s['samples']} samples at {s['rate_hz']:.0f} Hz"
                      + (f", distance {dist:.0f} m" if dist is not None else ""))
@@ -128,6 +151,8 @@ def render(result) -> str:
                      f"{100 * s['cornering_fraction']:.0f} % (longest {s['cornering_longest_s']:.1f} s)")
         if s["events"]:
             lines.append("  events       " + ", ".join(f"{k} x{v}" for k, v in sorted(s["events"].items())))
+        if rec:
+            lines += _recording_lines(rec)
         if s.get("excitation"):
             lines += _excitation_lines(s["excitation"])
     if result.get("plot"):

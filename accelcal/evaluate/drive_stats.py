@@ -147,7 +147,8 @@ def excitation(drive: Drive) -> dict:
     """Per-axis truth and raw spread, time above :data:`ABOVE`, encoder error; slip, grade and
     roughness where the drive has them (module docstring)."""
     dt = float(np.median(np.diff(drive.t)))
-    truth = next((p for p in ("f_band", "f_true") if all(f"{p}_{a}" in drive for a in AXES)), None)
+    # a real drive has no truth: its fused pose's specific force (f_ref, a reference) stands in, named as such
+    truth = next((p for p in ("f_band", "f_true", "f_ref") if all(f"{p}_{a}" in drive for a in AXES)), None)
     axes = {}
     for a in AXES:
         axes[a] = {"truth": _spread(drive[f"{truth}_{a}"]) if truth else None,
@@ -217,7 +218,41 @@ def drive_stats(drive: Drive) -> dict:
             kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
     out["events"] = kinds
     out["excitation"] = excitation(drive)
+    out["recording"] = recording_stats(drive)
     return out
+
+
+def recording_stats(drive: Drive) -> dict | None:
+    """What a real drive (meta ``format``: ``accelcal import --format comma2k19|streams``) has beyond a
+    simulated one: its format and segment, the log clock's time of row 0, the CAN latency estimated and the
+    one applied, the references with their bands (meta ``references``, keyed or listed), and the GNSS fixes
+    (``gnss_fix`` rows, else the rows where ``gnss_age`` drops: a new fix) with their mean rate. None for a
+    drive without ``format`` in its meta."""
+    meta = drive.meta or {}
+    fmt = meta.get("format")
+    if not isinstance(fmt, str):
+        return None
+    listed = meta.get("references")
+    if isinstance(listed, Mapping):
+        listed = [{"name": k, **dict(v)} for k, v in listed.items() if isinstance(v, Mapping)]
+    refs = [{"name": r.get("name"), "columns": list(r.get("columns") or []), "band_hz": r.get("band_hz"),
+             "source": r.get("source")} for r in (listed or []) if isinstance(r, Mapping)]
+    if "a_enc" in drive and not any(r["name"] in ("encoder", "a_enc") for r in refs):
+        refs.insert(0, {"name": "encoder", "columns": ["a_enc"], "band_hz": None, "source": "wheel speeds"})
+    if all(f"f_ref_{a}" in drive for a in AXES) and not any("f_ref_x" in r["columns"] for r in refs):
+        refs.append({"name": "f_ref", "columns": [f"f_ref_{a}" for a in AXES], "band_hz": None,
+                     "source": "not in meta"})
+    fixes = None
+    if "gnss_fix" in drive:
+        fixes = int(np.count_nonzero(np.asarray(drive["gnss_fix"]) > 0.5))
+    elif "gnss_age" in drive:
+        age = np.asarray(drive["gnss_age"], dtype=float)
+        fixes = int(1 + np.count_nonzero(np.diff(age) < 0))
+    gnss = meta.get("gnss") if isinstance(meta.get("gnss"), Mapping) else {}
+    return {"format": fmt, "segment": meta.get("segment"), "t0_boot_s": meta.get("t0_boot_s"),
+            "can_latency_s": meta.get("can_latency_s"), "can_latency_applied": meta.get("can_latency_applied"),
+            "references": refs, "gnss_fixes": fixes, "gnss_receiver": gnss.get("receiver"),
+            "gnss_rate_hz": None if fixes is None or not drive.duration else fixes / drive.duration}
 
 
 def expand_paths(items: Iterable[str | os.PathLike]) -> list[Path]:

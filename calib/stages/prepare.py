@@ -157,12 +157,18 @@ def _score_band(columns: Columns, opts: CalibrateOptions, train) -> tuple | None
 
 def _fit_band(blocks: Blocks, band, rate: float) -> Blocks:
     """``blocks`` with the training and validation parts' features, targets and raw axes band-limited
-    (:func:`accelcal.calib.inband.limit`, each contiguous run on its own); the test parts as they are."""
+    (:func:`accelcal.calib.inband.limit`, each contiguous run on its own) and cut to each run's interior
+    (:func:`accelcal.calib.inband.interior`); the test parts as they are."""
+    trim = inband.trim_rows(band, rate)
+
     def limited(parts):
         out = []
         for p in parts:
             runs = inband.part_runs([p])
-            out.append(replace(p, **{k: inband.limit(getattr(p, k), runs, band, rate) for k in ("X", "T", "raw")}))
+            keep = inband.interior(runs, trim, len(p.t))     # each run's ends hold the filter's start-up transient
+            rows = (np.arange(p.rows.start, p.rows.stop) if isinstance(p.rows, slice) else np.asarray(p.rows))[keep]
+            out.append(replace(p, **{k: inband.limit(getattr(p, k), runs, band, rate)[keep] for k in ("X", "T", "raw")},
+                               t=p.t[keep], rows=rows))
         return out
     tr, va = limited(blocks.train_parts), limited(blocks.val_parts)
     return replace(blocks, train_parts=tr, val_parts=va, tr=concat(tr), va=concat(va))

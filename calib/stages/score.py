@@ -9,7 +9,8 @@ import numpy as np
 
 from accelcal.calib import inband, metrics, uncertainty
 from accelcal.calib.model import CalibrationModel
-from accelcal.calib.protocol import Columns
+from accelcal.calib.protocol import Columns, drive_name
+from accelcal.core.errors import BadInput
 from accelcal.calib.report import FLOOR_KEYS, NEGLIGIBLE, OPTIONAL_FLOOR_KEYS, Floor
 from accelcal.calib.stages.correct import method_for
 from accelcal.calib.stages.prepare import Blocks, Prepared
@@ -34,6 +35,15 @@ def score(name: str, model: CalibrationModel, pred: np.ndarray, std: np.ndarray 
         # filter, each contiguous run of test rows on its own (accelcal.calib.inband)
         runs = inband.part_runs(prep.blocks.test_parts)
         E, pred, R = (inband.limit(v, runs, prep.score_band, prep.rate) for v in (E, pred, R))
+        # scored on each run's interior: its ends hold the filter's start-up transient
+        keep = inband.interior(runs, inband.trim_rows(prep.score_band, prep.rate), len(E))
+        if not keep.any():
+            raise BadInput(f"no test row is farther than the band filter's reach ({inband.span_s(prep.score_band, prep.rate):.2f} s) "
+                           "from a test block's end: the test block is too short to score in the band",
+                           source=drive_name(prep.blocks.test_drives[0], 0), field="rows")
+        E, pred, R = E[keep], pred[keep], R[keep]
+        std = None if std is None else std[keep]
+        env = None if env is None else {**env, "rows": None if env.get("rows") is None else np.asarray(env["rows"])[keep]}
     cal = metrics.rmse(E, pred)
     raw = metrics.rmse(E, R)
     # the same in-band error less its mean over the test rows: what is left once the constant is not scored
