@@ -109,14 +109,14 @@ def test_fit_band_removes_the_errors_in_variables_gain():
     (regression dilution; Fuller, *Measurement Error Models*, 1987, eq. 1.1.7); fitted in f_ref's band the
     gain is 1."""
     d = real_drive(vib=0.4)
-    plain = calibrate([d], trainers="linear", reference="pose", features="xyz", axes="x", with_uncertainty=False)
-    banded = calibrate([d], trainers="linear", reference="pose", features="xyz", axes="x", fit_band=(0.0, 2.0),
-                       with_uncertainty=False)
+    kw = dict(trainers="linear,fir", reference="pose", features="xyz", axes="x", with_uncertainty=False)
+    plain, banded = calibrate([d], **kw), calibrate([d], fit_band=(0.0, 2.0), **kw)
     vf = np.var(d["f_ref_x"][:int(0.7 * N)])
     dilution = vf / (vf + 3 * 0.4 ** 2 / 2)
-    coef = [_linear_coef(m) for m in (plain.models["linear"], banded.models["linear"])]
-    assert coef[0][0] == pytest.approx(dilution, abs=0.05), (coef[0], dilution)
-    assert coef[1][0] == pytest.approx(1.0, abs=0.01)
+    for name in ("linear", "fir"):    # linear fits the three raw axes, fir the feature matrix: both band-limited
+        coef = [_linear_coef(m) for m in (plain.models[name], banded.models[name])]
+        assert coef[0][0] == pytest.approx(dilution, abs=0.05), (name, coef[0], dilution)
+        assert coef[1][0] == pytest.approx(1.0, abs=0.01), (name, coef[1])
 
 
 def _linear_coef(model) -> np.ndarray:
@@ -179,8 +179,8 @@ def test_cli_default_folds_json_and_table(files, capsys):
 
 @pytest.mark.parametrize("args, needle", [
     (["--reference", "pose"], "f_ref_x"),
-    (["--folds", "1"], "--folds"),
-    (["--folds", "4000"], "--folds"),
+    (["--folds", "1"], "at least 2"),
+    (["--folds", "4000"], "at most one fold per row"),
 ])
 def test_cli_refusals_are_one_line(files, capsys, args, needle):
     real, plain = files
