@@ -72,8 +72,10 @@ def add_arguments(p):
     p.add_argument("drives", nargs="+", metavar="DRIVE", help="drive files (.parquet) or recordings (.csv)")
     p.add_argument("--trainer", default="lm", metavar="NAME[,NAME...]|all", help=_trainer_help())
     p.add_argument("--reference", default="truth", choices=REFERENCES,
-                   help="training target: true specific force, true kinematic acceleration, or the "
-                        "encoder-derived longitudinal acceleration (default: truth)")
+                   help="training target: true specific force, true kinematic acceleration, the "
+                        "encoder-derived longitudinal acceleration, or a real drive's fused pose's specific force "
+                        "(pose: f_ref_*, any axes) (default: truth). A real drive (columns f_ref_*, no truth) is "
+                        "scored against f_ref in its band (meta references, else 0-2 Hz) whatever the reference")
     p.add_argument("--timing", default="band", choices=TIMINGS,
                    help="truth to train on and score against: band-limited (f_band/a_band, default) or the "
                         "instantaneous truth at the output instant (f_true/a_kin, which the output lags); "
