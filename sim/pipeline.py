@@ -337,7 +337,8 @@ def generate_drive(scenario: str | ReferencePath, *, sensor: str = "automotive",
     prof = temperature.draw(_seeds.temperature_rng(unit_seed, name, seed, power_up),
                             _seeds.ambient_rng(unit_seed, power_up))
     temp = _thermal.warmup_profile(tr.t, prof.start_c, prof.end_c, prof.tau_s)
-    out = _sensor.simulate(unit, tr.f, temp, tr.physics_hz, _seeds.noise_rng(unit_seed, name, seed, power_up))
+    out = _sensor.simulate(unit, tr.f, temp, tr.physics_hz, _seeds.noise_rng(unit_seed, name, seed, power_up),
+                           speed=tr.v)
     idx = np.asarray(out.idx)
     a_band = _sensor.band_limit(spec, tr.a_kin, tr.physics_hz)
     n_counts, a_enc = _encoder.simulate(tr.wheel_angle[idx], out.fs_out, enc)

@@ -53,7 +53,8 @@ generators, low-pass and register functions).
 
 Random streams: each noise term of a drive draws from its own *named* stream below the drive's
 noise generator (``seeds.streams(rng, "noise")``: ``"white"``, ``"gauss_markov"``, ``"flicker"``,
-``"random_walk"``, ``"vibration"``, ``"engine_phase"``; the gyro's ``seeds.streams(rng,
+``"random_walk"``, ``"vibration"``, ``"engine_phase"``, and a vibration profile's ``"vibration_profile"`` and
+``"vibration_profile_phase"``; the gyro's ``seeds.streams(rng,
 "gyro_noise")``); a new term asks for a new name (:mod:`accelcal.sim.seeds`).
 """
 from __future__ import annotations
@@ -68,6 +69,7 @@ from accelcal.core.errors import BadInput
 
 from accelcal.sim import seeds
 from accelcal.sim.sensor import noise
+from accelcal.sim.sensor import vibration as _vibration
 from accelcal.sim.sensor.spec import G0, SensorSpec
 from accelcal.sim.sensor.unit import SensorUnit
 # the chain's deterministic terms and their inverse, and its output register, live in modules of
@@ -124,7 +126,7 @@ def _sine_block(amp: np.ndarray, freq: float, phase: np.ndarray, k0: np.ndarray,
 
 
 def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: float,
-             rng: np.random.Generator) -> SensorOutput:
+             rng: np.random.Generator, speed: np.ndarray | None = None) -> SensorOutput:
     """Corrupt the truth specific force with the unit's error model (module docstring: the chain).
 
     ``f_true`` (N, 3) m/s^2 in the nominal sensor frame at ``fs_in`` Hz, ``temp`` (N,) degC.
@@ -135,6 +137,8 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
     ``f_true`` through the same linear chain (:func:`band_limit`). The noise streams are named
     children of ``rng`` (one per term, module docstring), so the same rng state gives bit-identical
     output and switching a term off, or adding one, leaves the other realizations unchanged.
+    ``speed`` (N,) m/s: the vehicle's speed, which a ``vibration.profile`` follows
+    (:mod:`accelcal.sim.sensor.vibration`); None: the profile at its reference speed.
     """
     spec = unit.spec
     f_true = np.asarray(f_true, dtype=float)
@@ -146,6 +150,12 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
         raise BadInput(f"temp must have shape ({len(f_true)},), got {temp.shape}", source="sensor.simulate",
                        field="temp")
     _require_finite("temp", temp)
+    if speed is not None:
+        speed = np.asarray(speed, dtype=float)
+        if speed.shape != (len(f_true),):
+            raise BadInput(f"speed must have shape ({len(f_true)},), got {speed.shape}", source="sensor.simulate",
+                           field="speed")
+        _require_finite("speed", speed)
     m, fs_out, n = _output_grid(spec, fs_in, len(f_true), "sensor.simulate", "f_true")
     streams = seeds.streams(rng, "noise")
     average = spec.filter.enabled
@@ -172,6 +182,8 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
                     raise BadInput(f"order {order:g} at {vs.engine_rpm:g} rpm is {freq:g} Hz, above the input "
                                    f"Nyquist {fs_in / 2:g} Hz", source=spec.source, field="key 'vibration.orders'")
                 f += _sine_block(unit.order_amp[j], freq, phases[j], k0, m, fs_in, average)
+        if vs.profile:
+            f += _vibration.generate(_vibration.load(vs.profile, spec.source), speed, n, m, fs_in, average, streams)
     # 3) axes: u = C f  (explicit 3x3 to stay single-threaded and exact)
     c = unit.C
     u = np.empty_like(f)
@@ -180,7 +192,7 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
     # 4) deterministic per-axis terms
     t_out = temp[idx]
     dT = t_out - spec.temperature.reference_c
-    power, rect = _rectified_power(unit, f_true, n, m, fs_in)
+    power, rect = _rectified_power(unit, f_true, n, m, fs_in, speed)
     y = _forward(unit, u, dT, branch=branch_of(unit, t_out), power=power)
     # 5) noise at the ODR (two-sided density; aliasing of the input band when not averaging)
     fl = spec.flicker
@@ -194,7 +206,7 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
                         temp=t_out.copy(), fs_out=fs_out, rectification=rect)
 
 
-def _rectified_power(unit: SensorUnit, f_true: np.ndarray, n: int, m: int, fs_in: float):
+def _rectified_power(unit: SensorUnit, f_true: np.ndarray, n: int, m: int, fs_in: float, speed=None):
     """(P (3, n) in (m/s^2)^2 or None, record) for the vibration rectification
     (:class:`accelcal.sim.sensor.spec.RectificationSpec`): the in-band power of the truth within each
     output block, plus the ``[vibration]`` model's constant in-band power. None when no VRE."""
@@ -221,6 +233,11 @@ def _rectified_power(unit: SensorUnit, f_true: np.ndarray, n: int, m: int, fs_in
             if lo <= order * vs.engine_rpm / 60.0 <= hi:
                 model += 0.5 * unit.order_amp[j] ** 2
     power = truth + model[:, None]
+    if vs.enabled and vs.profile:
+        prof = _vibration.block_power(_vibration.load(vs.profile, spec.source), lo, hi, speed, n, m,
+                                      spec.filter.enabled)
+        power = power + prof
+        model = model + prof.mean(axis=1)
     g2 = G0 * G0
     rec = {"truth_g2": (truth.mean(axis=1) / g2).tolist(), "model_g2": (model / g2).tolist(),
            "shift_mg": (unit.vre * power.mean(axis=1) / (G0 * 1e-3)).tolist(), "band_hz": [lo, hi]}

@@ -20,6 +20,7 @@ import numpy as np
 
 from accelcal.core import resources, units
 from accelcal.core.errors import BadInput, did_you_mean
+from accelcal.sim.sensor import vibration
 from accelcal.sim.sensor.spec import CHOICES, SECTIONS, SIGMA_CONVENTIONS, TOP_KEYS, SensorSpec
 
 _UNIT_STRING = re.compile(r"^\s*([-+0-9.eE]+)\s*(\S.*?)\s*$")
@@ -174,6 +175,12 @@ def _coerce(v, f, full: str, where: str):
         allowed = CHOICES[tuple(full.split("."))]
         if v not in allowed:
             raise bad(f"must be one of {', '.join(map(repr, allowed))}, got {v!r}")
+        return v
+    if kind == "profile":
+        if not isinstance(v, str):
+            raise bad(f"must be a profile name or a path (a string), got {v!r}")
+        if v:
+            vibration.load(v, where)
         return v
     if kind == "float":
         return _number(v, f, full, where)
