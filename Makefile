@@ -1,4 +1,4 @@
-# The two commands of the README: `make demo` and `make test`.
+# The three commands of the README: `make demo`, `make test` and `make real`.
 # Both create .venv on first use and reuse it afterwards.
 PY      ?= python3
 VENV    := .venv
@@ -6,7 +6,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 BENCH_STAMP := $(VENV)/.bench-installed
 
-.PHONY: demo test test-slow bench clean-venv architecture
+.PHONY: demo test test-slow bench clean-venv architecture real
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -16,6 +16,20 @@ $(STAMP): pyproject.toml constraints.txt
 
 demo: $(STAMP)
 	$(BIN)/accelcal demo --out out/demo
+
+# A real car through the same path (README "A real drive"): the comma2k19 minute shipped in tests/data
+# imported, calibrated against the fused pose (5 blocked folds), replayed by the simulator's twin with the
+# windshield-phone vibration (the phone's output is not low-passed below its Nyquist: filter off) and compared
+# band by band on the half of the minute the vibration profile was not fitted on. tests/test_make_real.py runs it.
+SEGMENT  ?= tests/data/comma2k19/b0c9d2329ad1606b_2018-08-02--08-34-47/40
+REAL_OUT ?= out/real
+
+real: $(STAMP)
+	mkdir -p $(REAL_OUT)
+	$(BIN)/accelcal import $(SEGMENT) --format comma2k19 --out $(REAL_OUT)/real.parquet --force
+	$(BIN)/accelcal calibrate $(REAL_OUT)/real.parquet --reference pose --fit-band 0,2 --trainer lm,fir,linear
+	$(BIN)/accelcal twin $(REAL_OUT)/real.parquet --sensor consumer --set filter.enabled=false --out $(REAL_OUT)/twin.parquet --force
+	$(BIN)/accelcal compare $(REAL_OUT)/real.parquet $(REAL_OUT)/twin.parquet --window 30: --plot $(REAL_OUT)/compare.png --force
 
 # One pytest worker per core (pytest-xdist), each test file on one worker (its module fixtures built once).
 TEST_WORKERS ?= auto

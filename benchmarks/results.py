@@ -223,6 +223,41 @@ def _listed(rows: list[str]) -> str:
     return "; ".join(rows) or "none"
 
 
+PROTOCOL_NAMES = {"pose": "pose, fitted in [0, 2] Hz", "pose_plain": "pose, as recorded (the paper's fit)",
+                  "encoder": "wheels, fitted in [0, 2] Hz, constant from raw", "encoder_plain": "wheels, as recorded (the paper's fit)"}
+
+
+def _ci(v) -> str:
+    return f"[{v[0]:.4f}, {v[1]:.4f}]"
+
+
+def _real_cal_table(real: dict) -> str:
+    """The real minute's calibrations: per protocol, trainer and axis the fold mean RMSE against f_ref in
+    its band with its 95 % CI, raw's, and whether the CI of the difference lies below zero."""
+    lines = ["| trained on | trainer | axis | RMSE vs f_ref, 5 folds | 95 % CI | raw | raw's 95 % CI | below raw | kept |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, cal in real["calibrate"].items():
+        for r in cal["rows"]:
+            lines.append(f"| {PROTOCOL_NAMES.get(name, name)} | {r['trainer']} | {r['axis']} | {r['rmse_mean']:.4f} | "
+                         f"{_ci(r['rmse_ci95'])} | {r['raw_rmse_mean']:.4f} | {_ci(r['raw_rmse_ci95'])} | "
+                         f"{'yes' if r['below_raw'] else 'no'} | {r.get('model_kept') or '-'} |")
+    return "\n".join(lines)
+
+
+def _real_twin_table(real: dict) -> str:
+    """Twin / real raw RMS per axis and band on the half the profile was not fitted on, per world, beside
+    the real minute's own second half over its first."""
+    worlds = ("quiet", "profile", "phone")
+    lines = ["| axis | band Hz | no vibration | windshield-phone, consumer's 25 Hz low-pass | windshield-phone, no low-pass "
+             "| real: 2nd half / 1st |", "|---|---|---|---|---|---|"]
+    bands = list(real["halves"]["ratio"]["x"])
+    for ax in "xyz":
+        for b in bands:
+            cells = [real["twin"][w]["ratio"][ax][b] for w in worlds] + [real["halves"]["ratio"][ax][b]]
+            lines.append(f"| {ax} | {b} | " + " | ".join("-" if v is None else f"{v:.2f}" for v in cells) + " |")
+    return "\n".join(lines)
+
+
 def _derived(src: dict) -> dict:
     demo = src["demo"]["results"]
     cal = [r for r in demo if r["trainer"] in ("lm", "gn", "gd", "adam", "linear", "fir") and not r["unexcited"]]
@@ -248,7 +283,8 @@ def _derived(src: dict) -> dict:
             "defaults_table": _defaults_table(src["defaults"]),
             "defaults_worse": _listed(src["defaults"]["lm_below_raw"]["lm_worse_rows"]),
             "defaults_worse_fixable": _listed(src["defaults"]["lm_below_raw_where_linear_is"]["lm_worse_rows"]),
-            "defaults_wide": _listed(src["defaults"]["sigma_over_rmse_above_2"]["wide_rows"])}
+            "defaults_wide": _listed(src["defaults"]["sigma_over_rmse_above_2"]["wide_rows"]),
+            "real_cal_table": _real_cal_table(src["real"]), "real_twin_table": _real_twin_table(src["real"])}
 
 
 def measure(log=print) -> dict:
@@ -258,7 +294,8 @@ def measure(log=print) -> dict:
     with tempfile.TemporaryDirectory(prefix="accelcal-results-") as tmp:
         env = {**os.environ, "ACCELCAL_CACHE": os.environ.get("ACCELCAL_CACHE", str(Path(tmp) / "cache"))}
         src = {}
-        steps = [("demo", cli + ["demo", "--out", str(Path(tmp) / "demo"), "--json", "--quiet"]),
+        steps = [("real", [py, str(ROOT / "benchmarks" / "real.py"), "--json"]),
+                 ("demo", cli + ["demo", "--out", str(Path(tmp) / "demo"), "--json", "--quiet"]),
                  ("paper", cli + ["paper", "--json", "--quiet"]),
                  ("generalize", [py, str(ROOT / "benchmarks" / "generalize.py"), "--json"]),
                  ("online", [py, str(ROOT / "benchmarks" / "online.py"), "--json"]),
