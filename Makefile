@@ -1,5 +1,5 @@
 # The three commands of the README: `make demo`, `make test` and `make real`.
-# Both create .venv on first use and reuse it afterwards.
+# Each creates .venv on first use and reuses it afterwards.
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin

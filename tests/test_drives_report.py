@@ -159,3 +159,18 @@ def test_slip_undefined_samples_and_missing_parts(drive_columns):
     ex = excitation(Drive(cols, dict(d.meta, surface={"spec": {"class": "A"}})))
     assert ex["slip"]["rms"] is None and ex["slip"]["encoder_rmse"] is None and ex["slip"]["undefined"] == d.n
     assert ex["grade"] is None and ex["roughness"] is None and ex["encoder"] is None
+
+
+@pytest.mark.parametrize("overrides,line", [({}, "mount profile windshield-phone"),
+                                            ({"vibration.profile": ""}, "on, the preset's flat band and orders"),
+                                            ({"vibration.enabled": False}, "off")])
+def test_drives_says_which_vibration_profile_the_sensor_carried(tmp_path, capsys, overrides, line):
+    """The consumer preset's default mount vibration is the windshield-phone profile (issue 36); the drive's
+    record says so and `drives` prints it, as it does a profile switched off."""
+    from accelcal.sim.pipeline import generate_drive
+
+    d = generate_drive("brake", sensor="consumer", duration=8.0, seed=0, sensor_overrides=overrides)
+    path = d.save(tmp_path / "d.parquet")
+    assert main(["drives", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"  vibration  {line}" in out.splitlines(), out

@@ -104,6 +104,10 @@ def _road_lines(ex) -> list[str]:
     g = ex.get("grade")
     if g:
         lines.append(f"  grade      mean {100 * g['mean']:+.2f} %, [{100 * g['min']:+.2f}, {100 * g['max']:+.2f}] %")
+    v = ex.get("vibration")
+    if v:
+        lines.append("  vibration  " + (f"mount profile {v['profile']}" if v["enabled"] and v["profile"] else
+                                       "on, the preset's flat band and orders" if v["enabled"] else "off"))
     r = ex.get("roughness")
     if r:
         rms = ", ".join(f"{k[4:] or 'both'} {1e3 * r[k]:.2f} mm" for k in ("rms_left", "rms_right", "rms")

@@ -166,7 +166,17 @@ def excitation(drive: Drive) -> dict:
     above = "a_kin" if any(v["above"] for v in axes.values()) else None
     return {"truth_source": truth, "above_source": above, "axes": axes, "encoder": enc,
             "slip": slip_stats(drive, dt), "grade": grade_stats(drive), "roughness": roughness_stats(drive),
-            "attitude": attitude_stats(drive)}
+            "attitude": attitude_stats(drive), "vibration": vibration_profile(drive)}
+
+
+def vibration_profile(drive: Drive) -> dict | None:
+    """The mount vibration a simulated drive's sensor carried (its spec's ``[vibration]``: whether on, and
+    the named profile, issue 36); None for a drive without a sensor spec (a recording)."""
+    spec = ((drive.meta.get("sensor") or {}).get("spec") or {}) if isinstance(drive.meta, dict) else {}
+    vib = spec.get("vibration") if isinstance(spec, dict) else None
+    if not isinstance(vib, dict):
+        return None
+    return {"enabled": bool(vib.get("enabled")), "profile": vib.get("profile") or None}
 
 
 def attitude_stats(drive: Drive) -> dict | None:
