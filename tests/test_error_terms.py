@@ -20,8 +20,7 @@ BARE = {"bias.enabled": False, "misalignment.enabled": False, "noise.enabled": F
         "flicker.enabled": False, "random_walk.enabled": False, "quantization.enabled": False,
         "scale.error_3sigma_ppm": [0.0, 0.0, 0.0], "scale.quadratic_3sigma_pct_fs": [0.0, 0.0, 0.0],
         "scale.cubic_3sigma_pct_fs": [0.0, 0.0, 0.0], "temperature.bias_3sigma_mg_per_k": [0.0, 0.0, 0.0],
-        "temperature.scale_3sigma_ppm_per_k": [0.0, 0.0, 0.0], "filter.enabled": False,
-        "vibration.profile": ""}   # the consumer preset's mount profile is on by default: off in a bare unit
+        "temperature.scale_3sigma_ppm_per_k": [0.0, 0.0, 0.0], "filter.enabled": False}
 MG = G0 * 1e-3
 
 

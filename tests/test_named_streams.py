@@ -5,10 +5,6 @@
 ``STORED`` was computed from main bde6d8a, *before* the streams were named (the same
 :func:`_fingerprint` run on that code): every shipped preset as it ships, and with every term
 switched on at a non-zero spread (``+all``), so that every stream of the seed tree is drawn.
-Since the presets' mount vibration profiles are on by default (consumer: windshield-phone, automotive:
-chassis-ecu), the fingerprints are taken with the profile removed (``NO_PROFILE``): a profile is a new
-term on streams of its own, so without it the bytes are the old ones, which is what this file guards;
-:func:`test_the_default_profile_is_a_new_term` checks that with it only a_raw moves.
 """
 from __future__ import annotations
 
@@ -46,9 +42,6 @@ ALL_ON = {
     "gyro.tc_scale_3sigma_ppm_per_k": 100.0,
     "temp_sensor.enabled": True, "temp_sensor.offset_3sigma_c": 1.0, "temp_sensor.noise_c": 0.1,
 }
-
-#: the mount vibration profile removed (module docstring)
-NO_PROFILE = {"vibration.profile": ""}
 
 #: _fingerprint of every preset on main bde6d8a, before the streams were named
 STORED = {
@@ -156,16 +149,15 @@ def _fingerprint(spec) -> dict:
 def _all_fingerprints() -> dict:
     got = {}
     for name in PRESETS:
-        got[name] = _fingerprint(spec_file.load_spec(name, NO_PROFILE))
-        got[name + "+all"] = _fingerprint(spec_file.load_spec(name, {**ALL_ON, **NO_PROFILE}))
+        got[name] = _fingerprint(spec_file.load_spec(name))
+        got[name + "+all"] = _fingerprint(spec_file.load_spec(name, ALL_ON))
     return got
 
 
 def _drive_fingerprint() -> dict:
     from accelcal.sim.pipeline import generate_drive
 
-    d = generate_drive("highway", sensor="automotive", truth="kinematic", duration=20.0, seed=3,
-                       sensor_overrides=NO_PROFILE)
+    d = generate_drive("highway", sensor="automotive", truth="kinematic", duration=20.0, seed=3)
     return {c: _h(d.columns[c]) for c in sorted(d.columns) if c.startswith(("a_raw_", "w_raw_")) or c == "temp"}
 
 
@@ -175,18 +167,6 @@ def test_todays_streams_are_unchanged():
     assert set(STORED) == {p for name in PRESETS for p in (name, name + "+all")}, "a preset was added: store it"
     assert _all_fingerprints() == STORED
     assert _drive_fingerprint() == STORED_DRIVE
-
-
-def test_the_default_profile_is_a_new_term():
-    """A preset's default mount profile adds to the input and draws from its own streams: with it, the
-    units, the temperature reading and the gyro are the stored bytes and only a_raw (and the oracle
-    inverse of it) moves."""
-    for name in ("consumer", "automotive"):
-        spec = spec_file.load_spec(name)
-        assert spec.vibration.enabled and spec.vibration.profile
-        got = _fingerprint(spec)
-        moved = {k for k in got if got[k] != STORED[name][k]}
-        assert moved == {"a_raw", "oracle"}, (name, moved)
 
 
 def test_legacy_names_are_the_old_positions():
