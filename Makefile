@@ -23,12 +23,13 @@ demo: $(STAMP)
 # band by band on the half of the minute the vibration profile was not fitted on. tests/test_make_real.py runs it.
 SEGMENT  ?= tests/data/comma2k19/b0c9d2329ad1606b_2018-08-02--08-34-47/40
 REAL_OUT ?= out/real
+PHONE    := --set vibration.enabled=true --set vibration.profile=windshield-phone --set filter.enabled=false
 
 real: $(STAMP)
 	mkdir -p $(REAL_OUT)
 	$(BIN)/accelcal import $(SEGMENT) --format comma2k19 --out $(REAL_OUT)/real.parquet --force
 	$(BIN)/accelcal calibrate $(REAL_OUT)/real.parquet --reference pose --fit-band 0,2 --trainer lm,fir,linear
-	$(BIN)/accelcal twin $(REAL_OUT)/real.parquet --sensor consumer --set filter.enabled=false --out $(REAL_OUT)/twin.parquet --force
+	$(BIN)/accelcal twin $(REAL_OUT)/real.parquet --sensor consumer $(PHONE) --out $(REAL_OUT)/twin.parquet --force
 	$(BIN)/accelcal compare $(REAL_OUT)/real.parquet $(REAL_OUT)/twin.parquet --window 30: --plot $(REAL_OUT)/compare.png --force
 
 # One pytest worker per core (pytest-xdist), each test file on one worker (its module fixtures built once).

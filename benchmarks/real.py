@@ -43,8 +43,8 @@ TRAINERS = "lm,fir,linear"
 PROTOCOLS = {"pose": ["--reference", "pose", "--fit-band", "0,2"], "pose_plain": ["--reference", "pose"],
              "encoder": ["--reference", "encoder", "--fit-band", "0,2", "--constant", "raw"],
              "encoder_plain": ["--reference", "encoder"]}
-WORLDS = {"quiet": ["--set", "vibration.profile="], "profile": [],
-          "phone": ["--set", "filter.enabled=false"]}
+PROFILE = ["--set", "vibration.enabled=true", "--set", "vibration.profile=windshield-phone"]
+WORLDS = {"quiet": [], "profile": PROFILE, "phone": PROFILE + ["--set", "filter.enabled=false"]}
 CHECK_WINDOW = "30:"          # the profile is fitted on t < 30 s (sim/sensor/presets/vibration/windshield-phone.toml)
 ABOVE = ("0.5-2", "2-5", "5-10", "10-20", "20-35", "35-nyq")
 

@@ -161,12 +161,13 @@ def test_slip_undefined_samples_and_missing_parts(drive_columns):
     assert ex["grade"] is None and ex["roughness"] is None and ex["encoder"] is None
 
 
-@pytest.mark.parametrize("overrides,line", [({}, "mount profile windshield-phone"),
-                                            ({"vibration.profile": ""}, "on, the preset's flat band and orders"),
-                                            ({"vibration.enabled": False}, "off")])
+@pytest.mark.parametrize("overrides,line", [
+    ({"vibration.enabled": True, "vibration.profile": "windshield-phone"}, "mount profile windshield-phone"),
+    ({"vibration.enabled": True}, "on, the preset's flat band and orders"), ({}, "off")])
 def test_drives_says_which_vibration_profile_the_sensor_carried(tmp_path, capsys, overrides, line):
-    """The consumer preset's default mount vibration is the windshield-phone profile (issue 36); the drive's
-    record says so and `drives` prints it, as it does a profile switched off."""
+    """A drive's record says which mount vibration its sensor carried (issue 36: the windshield-phone profile
+    fitted on the real minute, the preset's generic flat band, or none: the consumer default) and `drives`
+    prints it."""
     from accelcal.sim.pipeline import generate_drive
 
     d = generate_drive("brake", sensor="consumer", duration=8.0, seed=0, sensor_overrides=overrides)

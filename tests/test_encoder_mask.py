@@ -16,11 +16,7 @@ from accelcal.sim.sensor.encoder import ENDS_S
 
 
 def _drives():
-    # without the mount's vibration (on by default for consumer since issue 36): the start-up fault's
-    # penalty is measured against the white-noise unit it was sized on; the vibration's 0.3 m/s^2 above
-    # 2 Hz would set the scale instead
-    kw = dict(sensor="consumer", truth="kinematic", unit_seed=1, duration=40.0,
-              sensor_overrides={"vibration.profile": ""})
+    kw = dict(sensor="consumer", truth="kinematic", unit_seed=1, duration=40.0)
     train = generate_drive("accel-brake", seed=1, **kw)
     test = generate_drive("accel-brake", seed=2, **kw)
     bad = dict(train.columns)

@@ -79,13 +79,10 @@ def test_floors_are_the_definition_on_the_truth_scored_against(slalom, reference
     assert np.all(got_filtered <= got_static)
 
 
-def test_kinematic_floors_are_not_scored_against_the_specific_force():
+def test_kinematic_floors_are_not_scored_against_the_specific_force(slalom):
     """Against a_band the true gravity part is removed sample by sample: the static floor is the
     truth reference's (the same corrected output minus the same truth), not the lag-dominated
-    floor against f_true the old code reported beside rows scored against a_kin. A unit without the
-    mount's vibration (the consumer default since issue 36), whose 0.3 m/s^2 would hide the lag."""
-    slalom = generate_drive("slalom", sensor="consumer", truth="dynamic", duration=30, seed=2,
-                            sensor_overrides={"vibration.profile": ""})
+    floor against f_true the old code reported beside rows scored against a_kin."""
     kin = calibrate([slalom], trainers="none", axes="xyz", reference="kinematic", floor=oracle_floor)
     spf = calibrate([slalom], trainers="none", axes="xyz", reference="truth", floor=oracle_floor)
     np.testing.assert_allclose(_floors(kin)[0], _floors(spf)[0], rtol=1e-9)

@@ -335,20 +335,12 @@ def test_no_launch_sample_enters_the_estimate(drives):
 
 
 def test_accelerometer_alone_takes_the_cruise_for_rest(drives):
-    """Without counts and gyro the smooth kinematic cruise of a part without mount vibration passes the
-    spread test (the documented limit): the mask is on over most of the drive and the estimate is corrupted (x and z by
+    """Without counts and gyro the smooth kinematic cruise passes the spread test (the documented
+    limit): the mask is on over most of the drive and the estimate is corrupted (x and z by
     tens of figures by the second stop); with counts and gyro it is on at the stops alone."""
-    from accelcal.sim.pipeline import generate_drive
-
-    vibrating, _ = drives
-    cfg = StandstillConfig(gravity=SIM_GRAVITY)
-    # the consumer unit's default mount vibration (windshield-phone, issue 36: about 0.3 m/s^2 above 2 Hz
-    # while moving) fails the spread test over the cruise: the limit is that of a quiet part
-    moving = np.asarray(vibrating["v"]) > 1.0
-    assert estimate(vibrating.stack("a_raw"), vibrating.t, prior_sigma=0.1, config=cfg).standstill[moving].mean() < 0.05
-    d = generate_drive("stop-and-go", sensor="consumer", truth="kinematic", seed=0, unit_seed=0,
-                       sensor_overrides={"vibration.profile": ""})
+    d, _ = drives
     v = np.asarray(d["v"])
+    cfg = StandstillConfig(gravity=SIM_GRAVITY)
     alone = estimate(d.stack("a_raw"), d.t, prior_sigma=0.1, config=cfg)
     full = _run(d, config=cfg)
     assert alone.standstill[v > 1.0].mean() > 0.5

@@ -270,3 +270,18 @@ def test_bad_speed_exponent_cli(tmp_path):
                         "--set", f"vibration.profile={p}"], capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert str(p) in r.stderr and "speed_exponent" in r.stderr
+
+
+def test_a_profile_stands_in_for_the_flat_band_and_the_engine_orders():
+    """With a named profile the preset's generic flat band and engine orders add nothing: the consumer unit
+    with them at their preset levels and at zero gives the same raw output, and the unit's record (which
+    still draws them) is the same."""
+    from accelcal.sim.pipeline import generate_drive
+
+    on = {"vibration.enabled": True, "vibration.profile": "windshield-phone"}
+    zero = {**on, "vibration.random_g2_hz": [0.0, 0.0, 0.0], "vibration.order_amp_mg": [[0.0, 0.0, 0.0]] * 2}
+    kw = dict(sensor="consumer", duration=8.0, seed=0)
+    a, b = generate_drive("brake", sensor_overrides=on, **kw), generate_drive("brake", sensor_overrides=zero, **kw)
+    np.testing.assert_array_equal(a.stack("a_raw"), b.stack("a_raw"))
+    flat = generate_drive("brake", sensor_overrides={"vibration.enabled": True}, **kw)
+    assert np.abs(flat.stack("a_raw") - a.stack("a_raw")).max() > 1e-3   # the flat band alone is another input

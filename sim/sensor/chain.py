@@ -167,7 +167,9 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
     f_band = _lowpass_rows(spec, f, fs_out)
     # 2) vibration at the mount (nominal frame), averaged the same way.
     vs = spec.vibration
-    if vs.enabled:
+    # a named profile is the measured vibration of a mount: it stands in for the generic flat band and
+    # engine orders (still drawn into the unit's record, so the record's bytes do not depend on it)
+    if vs.enabled and not vs.profile:
         if np.any(unit.vib_psd > 0):
             lo, hi = vs.band_hz
             if hi > fs_in / 2:
@@ -182,8 +184,8 @@ def simulate(unit: SensorUnit, f_true: np.ndarray, temp: np.ndarray, fs_in: floa
                     raise BadInput(f"order {order:g} at {vs.engine_rpm:g} rpm is {freq:g} Hz, above the input "
                                    f"Nyquist {fs_in / 2:g} Hz", source=spec.source, field="key 'vibration.orders'")
                 f += _sine_block(unit.order_amp[j], freq, phases[j], k0, m, fs_in, average)
-        if vs.profile:
-            f += _vibration.generate(_vibration.load(vs.profile, spec.source), speed, n, m, fs_in, average, streams)
+    if vs.enabled and vs.profile:
+        f += _vibration.generate(_vibration.load(vs.profile, spec.source), speed, n, m, fs_in, average, streams)
     # 3) axes: u = C f  (explicit 3x3 to stay single-threaded and exact)
     c = unit.C
     u = np.empty_like(f)
@@ -226,7 +228,7 @@ def _rectified_power(unit: SensorUnit, f_true: np.ndarray, n: int, m: int, fs_in
     truth = (np.add.reduceat(x * x, np.arange(0, n * m, m), axis=0) * (1.0 / m)).T
     vs = spec.vibration
     model = np.zeros(3)
-    if vs.enabled:
+    if vs.enabled and not vs.profile:     # the profile stands in for the flat band and orders (simulate())
         a, b = vs.band_hz
         model += unit.vib_psd * max(0.0, min(b, hi) - max(a, lo))
         for j, order in enumerate(vs.orders):

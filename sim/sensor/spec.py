@@ -204,7 +204,8 @@ class VibrationSpec:
     order_amp_mg: tuple = _key("vec3s", (), unit="mg", dim="accel", check=">=0",
                                doc="sine amplitude per order, [x, y, z] in the nominal frame")
     # a named mount profile (accelcal.sim.sensor.vibration): a PSD per axis with its speed law and wheel
-    # orders, added to the flat band and the engine orders above when vibration is enabled
+    # orders, in place of the flat band and the engine orders above when vibration is enabled (the measured
+    # vibration of a mount stands in for the generic model)
     profile: str = _key("profile", "", doc="mount vibration profile: a name (sim/sensor/presets/vibration/NAME.toml, "
                                            "e.g. windshield-phone, chassis-ecu), a path to one, or '' for none")
 
