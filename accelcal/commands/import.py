@@ -29,7 +29,12 @@ DESCRIPTION = (HELP + ". "
                "normal gravity: a reference good from 0 to 2 Hz, never truth), pose_e/n/u, pose_ve/vn/vu (local "
                "ENU), pose_yaw/pitch/roll. The CAN latency (the wheel speeds' lag behind the IMU) is estimated "
                "and recorded; --can-latency auto|SECONDS applies it. "
-               "--format streams: one CSV or Parquet per stream, mapped by --stream (below), aligned the same way.")
+               "--format streams: one CSV or Parquet per stream, mapped by --stream (below), aligned the same way. "
+               "--format rosbag: a ROS 2 bag folder (MCAP or sqlite3), topics by --imu-topic (sensor_msgs/Imu), "
+               "--speed-topic (std_msgs/Float64, geometry_msgs/TwistStamped, TwistWithCovarianceStamped or "
+               "nav_msgs/Odometry), --gnss-topic (sensor_msgs/NavSatFix) and --gnss-velocity-topic (TwistStamped, "
+               "ENU); each stream on its header stamps, aligned the same way; a bag `accelcal export --format "
+               "rosbag` wrote gives its drive back.")
 #: --encoder keys -> EncoderSpec fields (accelcal.sim.sensor.encoder) and their types
 ENCODER_KEYS = {"radius": float, "ppr": int, "method": str, "window_s": float, "polyorder": int, "cutoff_hz": float}
 #: largest spread of the sample interval the differentiator accepts, relative to the median
@@ -38,7 +43,10 @@ MAX_DT_JITTER = 0.01
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
 
 
-FORMATS = ("table", "comma2k19", "streams")
+FORMATS = ("table", "comma2k19", "streams", "rosbag")
+#: --format rosbag's topic flags -> import_bag's arguments
+TOPIC_FLAGS = {"--imu-topic": "imu_topic", "--speed-topic": "speed_topic", "--gnss-topic": "gnss_topic",
+               "--gnss-velocity-topic": "gnss_velocity_topic"}
 
 
 def add_arguments(p):
@@ -62,6 +70,16 @@ def add_arguments(p):
                         "auto (the estimate: cross-correlation of the rear wheels' speed derivative against "
                         "a_raw_x, both low-passed at 1 Hz) or seconds (-1..1); default: estimated and recorded "
                         "(meta can_latency_s), not applied")
+    for flag, what in (("--imu-topic", "sensor_msgs/Imu: linear_acceleration and angular_velocity, REP 103 "
+                                       "forward-left-up"),
+                       ("--speed-topic", "the car's forward speed: std_msgs/Float64 (clock: the bag's receive time), "
+                                         "geometry_msgs/TwistStamped, TwistWithCovarianceStamped or nav_msgs/Odometry "
+                                         "(twist.linear.x)"),
+                       ("--gnss-topic", "sensor_msgs/NavSatFix (optional; STATUS_NO_FIX messages dropped)"),
+                       ("--gnss-velocity-topic", "geometry_msgs/TwistStamped in ENU, x east, y north (optional; "
+                                                 "gnss_speed and gnss_bearing)")):
+        p.add_argument(flag, default=None, metavar="TOPIC",
+                       help=f"--format rosbag: {what}; default: the topic accelcal's own bag names")
     p.add_argument("--map", default=None, metavar="COL=SRC,...",
                    help="drive column = file column, comma separated (same-named columns map themselves)")
     p.add_argument("--encoder", default=None, metavar="radius=R,ppr=N[,...]",
@@ -131,6 +149,11 @@ def run(args):
 
     from accelcal.core.outputs import Output, check_outputs
 
+    if args.format == "rosbag":
+        return _run_bag(args)
+    for flag in TOPIC_FLAGS:
+        if getattr(args, TOPIC_FLAGS[flag]) is not None:
+            raise BadInput(f"{flag} is for --format rosbag", field=flag)
     if args.format != "table":
         return _run_real(args)
     for flag, val in (("--stream", args.stream), ("--frame", args.frame), ("--can-latency", args.can_latency)):
@@ -196,6 +219,15 @@ def _check_time_and_channels(drive, args):
 
 
 def render(r):
+    if r.get("format") == "rosbag":
+        a = r["alignment"]
+        head = (f"wrote {r['out']}: {r['rows']} rows, {r['duration_s']:.1f} s, {len(r['columns'])} columns from the bag "
+                f"{r['bag']}")
+        if r["restored"]:
+            return head + " (accelcal's own bag: the drive it was written from)"
+        return (head + f" ({a['rows_kept']} of {a['rows_in']} IMU rows kept: {a['trimmed_start']} trimmed at the "
+                f"start, {a['trimmed_end']} at the end, {a['dropped_inside']} dropped in gaps); no f_ref (a bag has "
+                "no pose reference): a_enc from the speed is the drive's reference")
     if r.get("format") in ("comma2k19", "streams"):
         a, lat = r["alignment"], r["can_latency"]
         est = "none" if lat["estimated_s"] is None else f"{1e3 * lat['estimated_s']:.0f} ms (correlation {lat['correlation']:.2f})"
@@ -285,3 +317,37 @@ def _run_real(args):
             "streams": {n: {k: v for k, v in s.items()} for n, s in rep["streams"].items()},
             "findings": findings.to_dict(), "findings_text": findings.lines(where), "odr_hz": drive.record.odr_hz,
             "elapsed_s": time.perf_counter() - start}
+
+
+def _run_bag(args):
+    """--format rosbag: the bag's topics read, aligned and written (accelcal.real.rosbag_io)."""
+    import time
+
+    from accelcal.core.outputs import Output, check_outputs
+    from accelcal.core.progress import log
+    from accelcal.real.rosbag_io import import_bag
+
+    start = time.perf_counter()
+    for flag, val in (("--map", args.map), ("--encoder", args.encoder), ("--time-unit", args.time_unit),
+                      ("--resample", args.resample), ("--stream", args.stream)):
+        if val is not None:
+            raise BadInput(f"{flag} is not for --format rosbag (a bag's topics are named by --imu-topic, --speed-topic, "
+                           "--gnss-topic)", field=flag)
+    if args.file is None:
+        raise BadInput("the bag to import is missing (accelcal import BAG --format rosbag --imu-topic /imu "
+                       "--speed-topic /vehicle/speed --out drive.parquet)", field="BAG")
+    out = Path(args.out)
+    check_outputs([Output("--out", out, (".parquet",))], inputs=[args.file], force=args.force)
+    latency = _can_latency(args.can_latency)
+    drive, rep = import_bag(args.file, **{v: getattr(args, v) for v in TOPIC_FLAGS.values()},
+                            frame=args.frame or "flu", can_latency=latency,
+                            log=lambda line: log(f"accelcal import: {line}"))
+    drive.save(out)
+    est = rep["can_latency"]
+    return {"out": str(out), "format": "rosbag", "bag": str(args.file), "restored": rep["restored"],
+            "rows": drive.n, "duration_s": drive.duration, "columns": list(drive.columns),
+            "t0_stamp_ns": rep["rosbag"]["t0_stamp_ns"], "topics": rep["rosbag"]["topics"],
+            "clocks": rep["rosbag"]["clocks"], "alignment": rep["alignment"], "masked_nonfinite": rep["masked"],
+            "can_latency": {"estimated_s": est["latency_s"], "correlation": est["correlation"],
+                            "applied_s": rep["applied"]},
+            "streams": rep["streams"], "odr_hz": drive.record.odr_hz, "elapsed_s": time.perf_counter() - start}

@@ -7,7 +7,11 @@ simulator's encoder differentiator, the CAN latency estimated (applied only when
 The streams a drive needs (:data:`REQUIRED`): ``accel`` (x, y, z), ``gyro`` (x, y, z), ``speed`` (v),
 ``wheel_speed`` (fl, fr, rl, rr), ``gnss`` (lat, lon, speed, alt, bearing; causal) and ``pose`` (ECEF
 x, y, z, vx, vy, vz and the quaternion qw, qx, qy, qz that takes ECEF vectors into the device frame,
-applied as q* v q); ``steering`` (deg at the steering wheel) is optional.
+applied as q* v q); ``steering`` (deg at the steering wheel) is optional. A log with fewer streams (a
+ROS 2 bag: :mod:`accelcal.real.rosbag_io`) passes its own ``required`` (at least :data:`MINIMAL`): without
+``wheel_speed`` the wheel reference ``a_enc`` and the latency estimate use ``speed``; without ``pose`` the
+drive has no ``f_ref`` (no reference but the wheels'); without ``gyro`` no ``w_raw``; a ``gnss`` stream
+may lack ``speed`` and ``bearing``.
 """
 from __future__ import annotations
 
@@ -24,6 +28,8 @@ from accelcal.real import geodesy
 from accelcal.real.streams import GAP_STEPS, Stream, align, common_rows, drop_nonfinite
 
 REQUIRED = ("accel", "gyro", "speed", "wheel_speed", "gnss", "pose")
+#: the fewest streams a drive can be built from: its rows and the wheel reference
+MINIMAL = ("accel", "speed")
 OPTIONAL = ("steering",)
 #: the streams the car's CAN bus delivers: one latency for all of them (``--can-latency``)
 CAN_STREAMS = ("speed", "wheel_speed", "steering")
@@ -110,17 +116,24 @@ def _lp(y: np.ndarray, fs: float, hz: float) -> np.ndarray:
     return sosfiltfilt(butter(2, hz, fs=fs, output="sos"), y)
 
 
+def rear_speed(s: Stream) -> np.ndarray:
+    """The wheel reference's speed of a stream: the rear wheels' mean (``wheel_speed``), else ``v``."""
+    if "rl" in s.columns:
+        return 0.5 * (s.values[:, s.columns.index("rl")] + s.values[:, s.columns.index("rr")])
+    return s.values[:, s.columns.index("v")]
+
+
 def estimate_can_latency(accel: Stream, wheel: Stream, flip: np.ndarray) -> dict:
-    """The lag (s) of the CAN wheel speeds behind the accelerometer: positive = CAN later (module
-    constants). Computed over the rows both streams cover without a gap, on the accelerometer's
-    nominal grid."""
+    """The lag (s) of the CAN wheel speeds (or, passed a ``speed`` stream, the speed) behind the
+    accelerometer: positive = CAN later (module constants). Computed over the rows both streams cover
+    without a gap, on the accelerometer's nominal grid."""
     t0, t1 = max(accel.t[0], wheel.t[0]) + LATENCY_SEARCH_S, min(accel.t[-1], wheel.t[-1]) - LATENCY_SEARCH_S
     fs = 1.0 / accel.median_step
     if t1 - t0 < 10 * LATENCY_SEARCH_S:
         return {"latency_s": None, "correlation": None, "why": "streams overlap too little"}
     grid = np.arange(t0 - LATENCY_SEARCH_S, t1 + LATENCY_SEARCH_S, 1.0 / fs)
     ax = _lp(np.interp(grid, accel.t, accel.values[:, 0] * flip[0]), fs, LATENCY_LOWPASS_HZ)
-    rear = 0.5 * (wheel.values[:, wheel.columns.index("rl")] + wheel.values[:, wheel.columns.index("rr")])
+    rear = rear_speed(wheel)
     d = _lp(np.gradient(np.interp(grid, wheel.t, rear), 1.0 / fs), fs, LATENCY_LOWPASS_HZ)
     inner = (grid >= t0) & (grid <= t1)
     a = ax[inner] - ax[inner].mean()
@@ -144,7 +157,7 @@ def estimate_can_latency(accel: Stream, wheel: Stream, flip: np.ndarray) -> dict
     near = lags[corr >= corr[i] - 0.01]
     return {"latency_s": lag, "correlation": float(corr[i]), "at_search_edge": edge,
             "within_0.01_of_peak_s": [float(near.min()), float(near.max())],
-            "method": f"cross-correlation of d/dt(mean rear wheel speed) against a_raw_x, both low-passed at "
+            "method": f"cross-correlation of d/dt({'mean rear wheel speed' if 'rl' in wheel.columns else 'speed'}) against a_raw_x, both low-passed at "
                       f"{LATENCY_LOWPASS_HZ:g} Hz (2nd-order Butterworth, zero phase), lags within "
                       f"+-{LATENCY_SEARCH_S:g} s on a 1 ms grid, parabolic peak"}
 
@@ -183,14 +196,15 @@ def _a_enc(t: np.ndarray, rear: np.ndarray, keep: np.ndarray) -> tuple[np.ndarra
 
 
 def build(streams: dict[str, Stream], *, frame: str = "frd", can_latency=None, meta: dict | None = None,
-          log=None) -> tuple[dict, dict, dict]:
-    """(columns, meta, report) of a real drive from ``streams`` (:data:`REQUIRED`, :data:`OPTIONAL`).
-    ``can_latency``: None (estimated, not applied), "auto" or seconds. ``log``: a callable for each
-    finding line (stderr in the CLI)."""
+          log=None, required: tuple[str, ...] = REQUIRED) -> tuple[dict, dict, dict]:
+    """(columns, meta, report) of a real drive from ``streams`` (``required``, the rest of
+    :data:`REQUIRED` and :data:`OPTIONAL` where present). ``can_latency``: None (estimated, not
+    applied), "auto" or seconds. ``log``: a callable for each finding line (stderr in the CLI)."""
     log = log or (lambda line: None)
-    missing = [n for n in REQUIRED if n not in streams]
+    required = tuple(dict.fromkeys((*MINIMAL, *required)))
+    missing = [n for n in required if n not in streams]
     if missing:
-        raise BadInput(f"stream {missing[0]!r} is missing (a real drive needs {', '.join(REQUIRED)})",
+        raise BadInput(f"stream {missing[0]!r} is missing (a real drive needs {', '.join(required)})",
                        field=missing[0])
     flip = FRAMES[frame]
     findings, per_stream, masked = {}, {}, []
@@ -208,16 +222,18 @@ def build(streams: dict[str, Stream], *, frame: str = "frd", can_latency=None, m
         per_stream[name] = {"source": s.where, "kind": s.kind, "samples": int(len(s.t)),
                             "rate_hz": fi.time["rate_hz"], "findings": fi.to_dict(),
                             "findings_text": fi.lines(s.where)}
-    est = estimate_can_latency(clean["accel"], clean["wheel_speed"], flip)
+    wheel_name = "wheel_speed" if "wheel_speed" in clean else "speed"
+    est = estimate_can_latency(clean["accel"], clean[wheel_name], flip)
     applied = _latency_to_apply(can_latency, est)
     for n in CAN_STREAMS:
         if n in clean and applied:
             clean[n] = clean[n].shifted(applied)
     acc = clean["accel"]
     rows = acc.t
-    pose, origin = pose_products(clean["pose"], flip)
+    pose, origin = pose_products(clean["pose"], flip) if "pose" in clean else (None, None)
     aligned = {n: align(clean[n], rows) for n in clean if n not in ("accel", "pose")}
-    aligned["pose"] = align(pose, rows)
+    if pose is not None:
+        aligned["pose"] = align(pose, rows)
     for n, a in aligned.items():
         for g in a.gaps:
             line = (f"{a.stream.where}: a gap of {g['length_s']:.3f} s from t = {g['start_s']:.3f} "
@@ -225,8 +241,8 @@ def build(streams: dict[str, Stream], *, frame: str = "frd", can_latency=None, m
             log(line)
             per_stream[n].setdefault("gaps_text", []).append(line)
     keep, report = common_rows(aligned, len(rows))
-    wheel = aligned["wheel_speed"]
-    rear = 0.5 * (wheel.column("rl") + wheel.column("rr"))
+    wheel = aligned[wheel_name]
+    rear = rear_speed(Stream(wheel_name, rows, wheel.values, wheel.stream.columns))
     a_enc, spec = _a_enc(rows, np.where(keep, rear, 0.0), keep)
     short = keep & ~np.isfinite(a_enc)
     if short.any():
@@ -241,25 +257,33 @@ def build(streams: dict[str, Stream], *, frame: str = "frd", can_latency=None, m
     cols = {"t": t_rows - t_rows[0]}
     for i, a in enumerate("xyz"):
         cols[f"a_raw_{a}"] = acc.values[keep, i] * flip[i]
-    for i, a in enumerate("xyz"):
-        cols[f"w_raw_{a}"] = aligned["gyro"].values[keep, i] * flip[i]
+    if "gyro" in aligned:
+        for i, a in enumerate("xyz"):
+            cols[f"w_raw_{a}"] = aligned["gyro"].values[keep, i] * flip[i]
     cols["v"] = aligned["speed"].column("v")[keep]
-    for w in ("fl", "fr", "rl", "rr"):
-        cols[f"v_wheel_{w}"] = wheel.column(w)[keep]
+    if "wheel_speed" in aligned:
+        for w in ("fl", "fr", "rl", "rr"):
+            cols[f"v_wheel_{w}"] = wheel.column(w)[keep]
     cols["a_enc"] = a_enc[keep]
     if "steering" in aligned:
         cols["steering_wheel"] = np.radians(aligned["steering"].values[keep, 0])
-    g = aligned["gnss"]
-    for k in ("lat", "lon", "alt", "speed", "bearing"):
-        cols[f"gnss_{k}"] = g.column(k)[keep]
-    cols["gnss_age"] = g.age[keep]
-    new = np.diff(np.concatenate([[-1], g.held])) != 0
-    cols["gnss_fix"] = new[keep].astype(np.float64)
-    for c in pose.columns:
-        cols[c] = aligned["pose"].column(c)[keep]
-    for c in ("pose_yaw", "pose_pitch", "pose_roll"):
-        cols[c] = np.angle(np.exp(1j * cols[c]))             # (-pi, pi]
-    coh = fref_coherence(cols)
+    if "gnss" in aligned:
+        g = aligned["gnss"]
+        for k in ("lat", "lon", "alt", "speed", "bearing"):
+            if k in g.stream.columns:
+                cols[f"gnss_{k}"] = g.column(k)[keep]
+        cols["gnss_age"] = g.age[keep]
+        new = np.diff(np.concatenate([[-1], g.held])) != 0
+        # the very first row holds a new fix only if the fix arrived within one row step before it (a log
+        # that starts on the accelerometer knows no earlier row to compare with)
+        new[0] = g.held[0] >= 0 and g.age[0] < float(np.median(np.diff(rows)))
+        cols["gnss_fix"] = new[keep].astype(np.float64)
+    if pose is not None:
+        for c in pose.columns:
+            cols[c] = aligned["pose"].column(c)[keep]
+        for c in ("pose_yaw", "pose_pitch", "pose_roll"):
+            cols[c] = np.angle(np.exp(1j * cols[c]))             # (-pi, pi]
+    coh = fref_coherence(cols) if pose is not None else None
     m = dict(meta or {})
     m.update({
         "source": "recording", "scenario": None, "seed": None, "vehicle": None, "sensor": None,
@@ -269,7 +293,8 @@ def build(streams: dict[str, Stream], *, frame: str = "frd", can_latency=None, m
         "can_latency_s": est["latency_s"], "can_latency_applied": applied,
         "can_latency": {k: v for k, v in est.items() if k != "latency_s"},
         "encoder": {**{k: v for k, v in spec.to_dict().items() if k not in ("ppr", "radius")},
-                    "input": "speed", "from": "mean of the rear wheel speeds (v_wheel_rl, v_wheel_rr)",
+                    "input": "speed", "from": "mean of the rear wheel speeds (v_wheel_rl, v_wheel_rr)"
+                    if wheel_name == "wheel_speed" else "the speed (v)",
                     "derived_by": "accelcal.sim.sensor.encoder.acceleration_from_speed"},
         "references": {"f_ref": {
             "name": "pose", "columns": ["f_ref_x", "f_ref_y", "f_ref_z"], "band_hz": list(FREF_BAND_HZ),
@@ -284,6 +309,9 @@ def build(streams: dict[str, Stream], *, frame: str = "frd", can_latency=None, m
         "streams": per_stream,
     })
     m.pop("pose_source", None)
+    if pose is None:              # no pose, no f_ref: the wheels' a_enc is the drive's only reference
+        m["references"] = {}
+        m.pop("pose_origin")
     return cols, m, {"alignment": report, "can_latency": est, "applied": applied, "streams": per_stream,
                      "masked": masked, "coherence": coh}
 
