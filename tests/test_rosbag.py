@@ -207,9 +207,14 @@ def test_segment_bag_imports_like_the_comma2k19_import(ws, seg_drive):
     assert len(common) >= 0.99 * real.n                   # the comma import also trims to the pose's span
     for c in ("a_raw_x", "a_raw_y", "a_raw_z"):
         assert np.abs(seg_drive[c][i] - real[c][j]).max() <= 1e-9, c
-    for c in ("w_raw_x", "w_raw_y", "w_raw_z", "v", "gnss_lat", "gnss_lon", "gnss_alt", "gnss_speed",
-              "gnss_bearing", "gnss_age"):
+    for c in ("w_raw_x", "w_raw_y", "w_raw_z", "gnss_lat", "gnss_lon", "gnss_alt", "gnss_speed", "gnss_bearing",
+              "gnss_age"):
         assert np.abs(seg_drive[c][i] - real[c][j]).max() <= 1e-9, c
+    # the CAN speed is read between its samples at instants the bag moved by up to 1 ns (0.5 ns each clock):
+    # within the stream's steepest slope times 1 ns (CAN frames come down to 0.1 ms apart)
+    ts, v = _seg("speed")
+    bound = np.abs(np.diff(v[:, 0]) / np.diff(ts)).max() * 1e-9
+    assert np.abs(seg_drive["v"][i] - real["v"][j]).max() <= bound + 1e-12
     assert np.array_equal(seg_drive["gnss_fix"][i][1:], real["gnss_fix"][j][1:])
     # every accelerometer sample in the span is a row, in FLU (REP 103): the segment's y and z negated
     ta, a = _seg("accel")
@@ -265,10 +270,10 @@ def test_speed_message_types_and_their_clocks(tmp_path, msgtype):
     assert "w_raw_x" not in d.columns                   # angular_velocity_covariance[0] = -1: no gyro
     # Float64 has no header: its clock is the receive time, 5 ms late, so it reads v 5 ms earlier
     shift = lag / 1e9 if msgtype == "std_msgs/msg/Float64" else 0.0
-    expect = np.interp(np.asarray(d.t) - shift, t, v)
-    ok = (np.asarray(d.t) > shift)
-    assert np.abs(np.asarray(d["v"])[ok] - expect[ok]).max() < 1e-9
-    assert d.meta["t0_stamp_ns"] == base
+    tt = np.asarray(d.t) + (d.meta["t0_stamp_ns"] - base) / 1e9      # the rows on the stamps' clock
+    assert np.abs(np.asarray(d["v"]) - np.interp(tt - shift, t, v)).max() < 1e-9
+    assert d.meta["t0_stamp_ns"] == base + (10_000_000 if shift else 0)   # rows before the speed's first are trimmed
+    assert d.meta["rosbag"]["clocks"]["/speed"]["clock"].startswith("receive time" if shift else "header.stamp")
 
 
 def _butter_enbw_numeric(fc, order):
@@ -338,7 +343,7 @@ CASES = [
     ("no topic flags", [*IMP, B + "good"], 2, "--imu-topic is required for a bag accelcal did not write"),
     ("NaN fields", [*IMP, B + "nan", "--imu-topic", "/imu", "--speed-topic", "/speed"], 2, "topic /imu"),
     ("stamps out of order", [*IMP, B + "order", "--imu-topic", "/imu", "--speed-topic", "/speed"], 2,
-     "topic /imu: header.stamp is not strictly increasing at sample 101"),
+     "topic /imu: 'header.stamp': header.stamp is not strictly increasing at sample 101"),
     ("no fix at all", [*IMP, B + "nofix", "--imu-topic", "/imu", "--speed-topic", "/speed", "--gnss-topic", "/fix"], 2,
      "topic /fix: 0 of 40 messages hold a fix"),
     ("topic flag on a table", ["import", B + "exists.parquet", "--imu-topic", "/imu", "--out", B + "o.parquet"], 2,
