@@ -35,6 +35,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
 
 from accelcal.core.drive import Drive, json_default
 from accelcal.core.errors import BadInput
@@ -206,8 +207,6 @@ def export_bag(drive: Drive, out: str | Path, *, storage: str = "mcap", epoch_ns
                topics: dict | None = None, force: bool = False) -> dict:
     """Write ``drive`` as the bag folder ``out`` (module docstring); nothing is left at ``out`` on failure,
     and an existing ``out`` is replaced only with ``force``. Returns what was written."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     out = Path(out)
     where = str(drive.path or "drive")
     if storage not in STORAGES:

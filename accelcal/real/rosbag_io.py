@@ -29,8 +29,12 @@ import json
 from pathlib import Path
 
 import numpy as np
+from rosbags.rosbag2 import Reader, ReaderError
+from rosbags.typesys import Stores, get_typestore
 
+from accelcal.core.drive import Drive
 from accelcal.core.errors import BadInput
+from accelcal.real import assemble
 from accelcal.real.streams import Stream, align
 
 IMU = "sensor_msgs/msg/Imu"
@@ -50,8 +54,6 @@ NO_FIX = -1
 
 
 def typestore():
-    from rosbags.typesys import Stores, get_typestore
-
     return get_typestore(Stores.ROS2_HUMBLE)
 
 
@@ -61,8 +63,6 @@ def _short(msgtype: str) -> str:
 
 def open_bag(path: str | Path):
     """An opened :class:`rosbags.rosbag2.Reader`, or BadInput naming the path (not a bag, unreadable)."""
-    from rosbags.rosbag2 import Reader, ReaderError
-
     p = Path(path)
     if not p.exists():
         raise BadInput("no such bag (a ROS 2 bag is a folder holding metadata.yaml and its .mcap or .db3 files)",
@@ -246,9 +246,6 @@ def import_bag(path: str | Path, *, imu_topic: str | None = None, speed_topic: s
     "rosbag"); a bag accelcal wrote (:func:`accelcal.real.rosbag_export.export_bag`) gives its drive back,
     columns and metadata, with what the import found under meta ``rosbag``. A topic left None is the one
     accelcal's bag names, else BadInput naming the flag and listing the bag's topics."""
-    from accelcal.core.drive import Drive
-    from accelcal.real import assemble
-
     where = str(path)
     own = {}
     if imu_topic is None or speed_topic is None:
