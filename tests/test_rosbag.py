@@ -128,9 +128,12 @@ def _max_diff(a: Drive, b: Drive) -> dict:
 
 # -- round trip ---------------------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("name,storage", [("sim", "mcap"), ("real", "mcap"), ("sim", "sqlite3")])
+@pytest.mark.parametrize("name,storage", [("sim", "mcap"), ("real", "mcap"), ("sim", "sqlite3"), ("real-from-3", "mcap")])
 def test_drive_bag_drive_round_trip(ws, tmp_path, name, storage):
-    d = Drive.load(ws / f"{name}.parquet")
+    d = Drive.load(ws / f"{name.split('-')[0]}.parquet")
+    if name == "real-from-3":       # its first row holds a fix 31 ms old: not a new one (gnss_fix 0) and stays so
+        d = Drive({k: np.asarray(v)[3:] for k, v in d.columns.items()}, d.meta)
+        assert d["gnss_fix"][0] == 0.0
     export_bag(d, tmp_path / "bag", storage=storage)
     assert main(["import", str(tmp_path / "bag"), "--format", "rosbag", "--out", str(tmp_path / "back.parquet"),
                  "--quiet"]) == 0
@@ -193,10 +196,6 @@ def seg_drive(ws):
     out = ws / "seg.parquet"
     assert main(["import", str(ws / "seg_bag"), "--format", "rosbag", *SEG_FLAGS, "--out", str(out), "--quiet"]) == 0
     return Drive.load(out)
-
-
-def _rows_ns(d: Drive, t0_key="t0_boot_s"):
-    return np.rint((d.meta[t0_key] + np.asarray(d.t)) * 1e9).astype(np.int64) if t0_key == "t0_boot_s" else None
 
 
 def test_segment_bag_imports_like_the_comma2k19_import(ws, seg_drive):
@@ -350,7 +349,7 @@ CASES = [
      "--imu-topic is for --format rosbag"),
     ("output exists", ["import", B + "good", "--format", "rosbag", "--imu-topic", "/imu", "--speed-topic", "/speed",
                        "--out", B + "exists.parquet"], 2, "--force"),
-    ("export over a bag", ["export", B + "exists.parquet", "--format", "rosbag", "--out", B + "good"], 2, "exists.parquet"),
+    ("export of a file that is no drive", ["export", B + "exists.parquet", "--format", "rosbag", "--out", B + "good"], 2, "exists.parquet"),
 ]
 
 
