@@ -19,6 +19,8 @@ with that ``kind``. The three kinds:
   (:mod:`accelcal.calib.linear`), physical units.
 * ``none`` -- :class:`Identity`: the raw output of the calibrated axes, for comparison; nothing is
   fitted, so it gets no offsets, band, online correction or rate check.
+* ``plugin`` -- :class:`Plugin`: a plugin trainer's map (:mod:`accelcal.calib.plugin`), its prediction
+  the plugin's own code, found again at load time by the target the file records.
 """
 from __future__ import annotations
 
@@ -238,8 +240,93 @@ class Identity(Kind):
         return X
 
 
+class Plugin(Kind):
+    """A plugin trainer's map (:mod:`accelcal.calib.plugin`): the plugin's ``predict(params, X)`` on its
+    inputs (the three raw axes or the call's features, physical units) plus ``info["plugin"]["shift"]``,
+    the constant the per-drive offsets move. Its band is the residual scatter alone: accelcal knows no
+    covariance of a plugin's parameters (``unc_cov`` is empty; their error is left out of the per-drive
+    offsets' variance too). The file names the plugin by its target; loading imports it only when it is
+    a known plugin (:meth:`accelcal.calib.registry.Registry.by_target`)."""
+
+    name = "plugin"
+    reads_features = True
+
+    def input_names(self, model) -> list[str]:
+        return model.spec.columns
+
+    def raw_input(self, axis: str) -> str:
+        return f"a_raw_{axis}(k)"
+
+    def inputs(self, model, drive) -> np.ndarray:
+        spec = model.spec
+        check_columns(drive, spec.required_columns(drive), where=drive_name(drive, 0))
+        return spec.matrix(drive)
+
+    def predict(self, model, X: np.ndarray) -> np.ndarray:
+        from accelcal.calib.plugin import call, checked_output
+
+        obj, entry = plugin_object(model)
+        y = call(entry, "predict", obj.predict, model.params.copy(), np.array(X, dtype=np.float64))
+        y = checked_output(y, len(X), len(model.axes), entry)
+        return y + np.asarray(model.info["plugin"]["shift"], dtype=np.float64)
+
+    def shift_output(self, model, delta: np.ndarray) -> None:
+        plug = dict(model.info["plugin"])
+        plug["shift"] = [float(a + b) for a, b in zip(plug["shift"], delta)]
+        model.info = {**model.info, "plugin": plug}
+
+    def std(self, model, X: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(np.asarray(model.unc_sigma, dtype=np.float64), (len(X), len(model.axes))).copy()
+
+    def band_regressors(self, model, drive, part) -> np.ndarray:
+        return model.inputs(drive)[part.rows]
+
+    def fit_band(self, model, ctx, sigma: np.ndarray, within: np.ndarray) -> int:
+        model.unc_sigma = np.asarray(sigma, dtype=np.float64)
+        model.unc_cov = np.zeros((len(model.axes), 0))
+        return 0
+
+    def offset_map_var(self, model, X, lab, sigma, raw3=None) -> np.ndarray:
+        return np.zeros((int(lab.max()) + 1, len(model.axes)))
+
+    def check_loaded(self, model, arrays: dict, where: str) -> None:
+        plug = model.info.get("plugin")
+        n = len(model.axes)
+        if not (isinstance(plug, dict) and isinstance(plug.get("target"), str) and isinstance(plug.get("shift"), list)
+                and len(plug["shift"]) == n and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                    and np.isfinite(v) for v in plug["shift"])):
+            raise BadInput(f"'info.plugin' is {plug!r}, expected {{target: 'module:attr', shift: [{n} numbers]}}",
+                           source=where)
+        if model.params.ndim != 1 or not model.params.size or not np.isfinite(model.params).all():
+            raise BadInput(f"'params' has shape {model.params.shape} or non-finite values", source=where)
+        obj, entry = plugin_object(model, where)
+        check = getattr(obj, "check", None)
+        if callable(check):
+            from accelcal.calib.plugin import call
+
+            call(entry, "check", check, model.params.copy(), model.spec.n_inputs, n)
+        load_band(model, arrays, (n, 0), where)
+
+
+def plugin_object(model, where: str | None = None):
+    """(the plugin object, its registry entry) of a ``plugin`` model; BadInput naming the file when its
+    target is not a known plugin (a file never makes accelcal import a module of its own choosing)."""
+    from accelcal.calib.registry import ENV, TRAINERS
+
+    target = model.info["plugin"]["target"]
+    entry = TRAINERS.by_target(target)
+    if entry is None:
+        raise BadInput(f"the model was made by plugin trainer {model.trainer!r} ({target}), which is not a known "
+                       f"plugin here: install its package (entry point group 'accelcal.trainers') or set "
+                       f"{ENV}={target}", source=where or "model")
+    if entry.name != model.trainer:
+        raise BadInput(f"the model was made by plugin trainer {model.trainer!r}, but {target} is now "
+                       f"{entry.describe()}", source=where or "model")
+    return entry.load_object(), entry
+
+
 #: name (a model's ``kind``, its file's ``meta["kind"]``) -> Kind, in the order of the file format's list
-KINDS: dict[str, Kind] = {k.name: k for k in (Network(), Linear(), Identity())}
+KINDS: dict[str, Kind] = {k.name: k for k in (Network(), Linear(), Identity(), Plugin())}
 
 
 def kind_of(name: str) -> Kind:

@@ -20,6 +20,7 @@ STOP_REASONS: dict[str, str] = {
     "diverged": "the weights became non-finite (gd, adam; the best finite weights kept)",
     "closed_form": "solved in closed form by least squares, no iterations (linear, fir)",
     "identity": "nothing fitted: the raw output (none)",
+    "plugin": "a plugin trainer's fit returned (accelcal.calib.plugin; how it stopped is the plugin's own)",
 }
 
 

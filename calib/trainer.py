@@ -44,6 +44,12 @@ class FitContext:
     targets: np.ndarray           # (n_train, n_out) training reference in m/s^2, not normalized
     raw3: Callable[[], np.ndarray]  # (n_train, 3) raw output of the training rows, built on first call
     groups: np.ndarray | None = None  # (n_train,) power-up label of each training row, None: one power-up
+    # the same rows in physical units, for the plugins (accelcal.calib.plugin.FitData): the training rows'
+    # inputs, the validation rows' inputs and target, and the validation rows' raw output
+    inputs: np.ndarray | None = None
+    val_inputs: np.ndarray | None = None
+    val_targets: np.ndarray | None = None
+    val_raw3: Callable[[], np.ndarray] | None = None
 
     def within(self, a):
         """``a`` (training rows first) less each power-up's mean plus the overall mean: the closed-form

@@ -207,7 +207,10 @@ def _context(net: MLP, blocks: Blocks, train, spec: FeatureSpec, opts: Calibrate
         raise BadInput(f"initial weights have shape {tuple(p0.shape)}, expected ({net.n_params},)", field="p0")
     ctx = FitContext(trainer="", axes=opts.axes, reference=opts.reference, feature_spec=spec.to_dict(), net=net,
                      p0=p0, train=train_problem, val=val_problem, x_norm=x_norm, y_norm=y_norm, targets=tr["T"],
-                     raw3=functools.cache(lambda: _raw3(train, blocks.train_parts)), groups=lab)
+                     raw3=functools.cache(lambda: _raw3(train, blocks.train_parts)), groups=lab,
+                     inputs=tr["X"], val_inputs=va["X"] if len(va["t"]) else None,
+                     val_targets=va["T"] if len(va["t"]) else None,
+                     val_raw3=functools.cache(lambda: _raw3(train, blocks.val_parts)) if len(va["t"]) else None)
     return ctx, extension
 
 

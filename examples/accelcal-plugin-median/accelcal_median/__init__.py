@@ -1,0 +1,1 @@
+"""An example accelcal plugin: the ``huber`` trainer (:mod:`accelcal_median.trainer`)."""
