@@ -1,6 +1,7 @@
 """`accelcal calibrate`: train calibrators on drives and report RMSE against the truth."""
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 from dataclasses import fields
@@ -56,7 +57,21 @@ def _trainer_help() -> str:
     included). The names are checked when calibrate() runs
     (:func:`accelcal.calib.registry.parse_trainers`: argparse's ``choices`` cannot take a comma list)."""
     names = "; ".join(f"{name}: {title}" for name, title in titles())
-    return f"a trainer, a comma list of them, or all ({names}) (default: lm)"
+    return (f"a trainer, a comma list of them, or all ({names}) (default: lm); a plugin not installed by its "
+            "'package.module:attribute' (README \"Plugins\")").replace("%", "%%")
+
+
+class TrainerHelp(argparse._StoreAction):
+    """``--trainer`` whose help is built when it is printed: a plugin's title is read by importing its
+    module (:meth:`accelcal.calib.registry.Registry.titles`), which a command that only parses must not pay."""
+
+    @property
+    def help(self):
+        return _trainer_help()
+
+    @help.setter
+    def help(self, value):   # argparse's __init__ sets it; the property is the help
+        pass
 
 
 def _knob_help(flag: str, text: str) -> str:
@@ -67,7 +82,7 @@ def _knob_help(flag: str, text: str) -> str:
 
 def add_arguments(p):
     p.add_argument("drives", nargs="+", metavar="DRIVE", help="drive files (.parquet) or recordings (.csv)")
-    p.add_argument("--trainer", default="lm", metavar="NAME[,NAME...]|all", help=_trainer_help())
+    p.add_argument("--trainer", default="lm", metavar="NAME[,NAME...]|all", action=TrainerHelp)
     p.add_argument("--reference", default="truth", choices=REFERENCES,
                    help="training target: true specific force, true kinematic acceleration, or the "
                         "encoder-derived longitudinal acceleration (default: truth)")

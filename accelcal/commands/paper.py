@@ -34,6 +34,9 @@ def add_arguments(p):
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="K",
                    help="processes that run the seeds side by side (default: this machine's cores, at most 2); "
                         "1 runs them in this process. The numbers do not depend on it")
+    p.add_argument("--with", dest="extra", default=None, metavar="NAME[,NAME...]",
+                   help="trainers beside the table's five, each a row of its own after them (e.g. a plugin: its "
+                        "name, or 'package.module:attribute'; README \"Plugins\")")
     p.add_argument("--timing", default="instant", choices=TIMINGS,
                    help="truth to train on and score against: instantaneous (default, the protocol of the "
                         "reproduced table) or band-limited (see `accelcal calibrate --help`)")
@@ -49,7 +52,8 @@ def run(args):
     seeds = parse_seeds(args.repeat, args.seeds, args.seed)
     result, reports = table(seeds, reference=args.reference, timing=args.timing, gn_rtol=args.gn_rtol,
                             scenario=args.scenario, duration=args.duration, cache=Cache(),
-                            keep_reports=bool(args.plot), workers=args.workers)
+                            keep_reports=bool(args.plot), workers=args.workers,
+                            extra=tuple(args.extra.split(",")) if args.extra else ())
     if args.plot:
         plot_paper(reports, result, args.plot)
         result["plot"] = str(args.plot)

@@ -37,7 +37,8 @@ def add_arguments(p):
                                                          "the report gives mean, sd and 95 %% CI over them; "
                                                          "required without SPEC, or --repeat)")
     p.add_argument("--repeat", type=int, metavar="N", help="N repeats: the same as --seeds N")
-    p.add_argument("--trainers", metavar="lm,gn,linear", help="trainers, comma separated (required without SPEC)")
+    p.add_argument("--trainers", metavar="lm,gn,linear", help="trainers, comma separated (required without SPEC); "
+                                                             "plugins by name, or by 'package.module:attribute'")
     p.add_argument("--protocols", metavar="cross-drive,...",
                    help="cross-drive (default: train on one drive, test on an independent drive of the same unit), "
                         "same (train and test on blocks of one drive), cross-scenario, cross-unit")
@@ -94,6 +95,12 @@ def _mapping(args, parse_seeds) -> dict:
         v = getattr(args, name)
         if v is not None:
             m[name] = [s.strip() for s in v.split(",") if s.strip()]
+    if "trainers" in m and any(":" in t for t in m["trainers"]):
+        # a plugin by its target (accelcal.calib.registry.Registry.add: the workers find it through the
+        # environment); the sweep knows it by its name
+        from accelcal.calib.registry import TRAINERS
+
+        m["trainers"] = [TRAINERS.add(t) if ":" in t else t for t in m["trainers"]]
     if args.seeds is not None:
         m["seeds"] = parse_seeds(args.seeds)
     if args.repeat is not None:

@@ -135,8 +135,10 @@ def _method_row(report, name: str) -> dict:
 
 def run_seed(seed: int, *, reference: str = "truth", timing: str = "instant", gn_rtol: float | None = None,
              drives: tuple | None = None, scenario: str = PAPER_SCENARIO, duration: float | None = None,
-             cache=None, sweep: Sequence[float] = GN_RTOL_SWEEP) -> tuple[dict, object]:
-    """One seed of the table: (its JSON record, the CalibrationReport of the five methods)."""
+             cache=None, sweep: Sequence[float] = GN_RTOL_SWEEP, extra: Sequence[str] = ()) -> tuple[dict, object]:
+    """One seed of the table: (its JSON record, the CalibrationReport of the five methods and the ``extra``
+    trainers beside them: plugins, :mod:`accelcal.calib.plugin`)."""
+    methods = _methods(extra)
     train, test = drives if drives is not None else seed_drives(seed, scenario=scenario, duration=duration,
                                                                  cache=cache)
     # the paper's own network (eq. 14): plain, no linear skip part (calibrate's default is a residual one)
@@ -144,7 +146,7 @@ def run_seed(seed: int, *, reference: str = "truth", timing: str = "instant", gn
           "test": [test], "skip": False}
     options = {"lm": STOP_RULE, "gn": {**STOP_RULE, "rtol": gn_rtol}, "gd": STOP_RULE}
     # the datasheet's turn-on repeatability: the band's new-power-up spread and the online prior
-    report = calibrate([train], trainers=METHODS, options=options, floor=oracle_floor,
+    report = calibrate([train], trainers=methods, options=options, floor=oracle_floor,
                        turn_on_sigma=drive_turn_on_sigma([train], "x"), **kw)
     online = rescore(report, [test], ONLINE, gravity=(train.meta.get("vehicle") or {}).get("gravity", 9.81))
     first = report.rows[0]
@@ -153,9 +155,9 @@ def run_seed(seed: int, *, reference: str = "truth", timing: str = "instant", gn
            "unit_seed": (train.meta.get("seeds") or {}).get("unit_seed", int(seed)),
            "raw_rmse": first["raw_rmse"], "floor_static": first["floor_static"],
            "floor_filtered": first["floor_filtered"], "scored_against": first["scored_against"],
-           "methods": {m: _method_row(report, m) for m in METHODS}, "gn_rtol": {},
+           "methods": {m: _method_row(report, m) for m in methods}, "gn_rtol": {},
            "online": {m: {k: online.row(m, "x")[k] for k in ("rmse", "sigma_mean", "coverage_2sigma")}
-                      for m in METHODS}, "floor_blind": first.get("floor_blind")}
+                      for m in methods}, "floor_blind": first.get("floor_blind")}
     for rt in sweep:
         rep = calibrate([train], trainers=("gn",), options={"gn": {**STOP_RULE, "rtol": rt}}, **kw)
         rec["gn_rtol"][f"{rt:g}"] = _method_row(rep, "gn")
@@ -244,9 +246,16 @@ def _it(row: dict) -> str:
 
 def _seed_task(task) -> tuple[dict, object]:
     """One seed in a pool worker (module-level: the pool pickles it by name)."""
-    s, reference, timing, gn_rtol, scenario, duration, cache, sweep = task
+    s, reference, timing, gn_rtol, scenario, duration, cache, sweep, extra = task
     pair = seed_drives(s, scenario=scenario, duration=duration, cache=cache)
-    return run_seed(s, reference=reference, timing=timing, gn_rtol=gn_rtol, drives=pair, sweep=sweep)
+    return run_seed(s, reference=reference, timing=timing, gn_rtol=gn_rtol, drives=pair, sweep=sweep, extra=extra)
+
+
+def _methods(extra: Sequence[str]) -> tuple[str, ...]:
+    """The table's rows: :data:`METHODS`, then the ``extra`` trainers (names of the registry) not among them."""
+    from accelcal.calib.registry import parse_trainers
+
+    return (*METHODS, *(m for m in (parse_trainers(list(extra)) if extra else ()) if m not in METHODS))
 
 
 def _log_seed(rec: dict, done: int, total: int, t0: float, ts: float | None) -> None:
@@ -260,17 +269,21 @@ def _log_seed(rec: dict, done: int, total: int, t0: float, ts: float | None) -> 
 def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "instant", gn_rtol: float | None = None,
           scenario: str = PAPER_SCENARIO, duration: float | None = None, cache=None,
           drives: Callable[[int], tuple] | None = None, sweep: Sequence[float] = GN_RTOL_SWEEP,
-          keep_reports: bool = False, workers: int = 1) -> tuple[dict, list]:
+          keep_reports: bool = False, workers: int = 1, extra: Sequence[str] = ()) -> tuple[dict, list]:
     """The table over ``seeds``: (its JSON result, the per-seed CalibrationReports when ``keep_reports``,
     else the first seed's only). ``drives(seed) -> (train, test)`` replaces :func:`seed_drives`.
-    ``workers`` > 1: the seeds (their drives and fits) on that many processes, the same numbers."""
+    ``workers`` > 1: the seeds (their drives and fits) on that many processes, the same numbers.
+    ``extra``: trainers beside the five (e.g. a plugin, :mod:`accelcal.calib.plugin`): rows of their own
+    after them, in no claim of the verdict."""
+    methods = _methods(extra)
+    extra = methods[len(METHODS):]
     seeds = parse_seeds(seeds=list(seeds))
     _check_rtol(gn_rtol)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise BadInput(f"workers {workers!r} must be an integer >= 1", field="--workers")
     t0 = time.perf_counter()
     per_seed, reports = [], []
-    tasks = [(s, reference, timing, gn_rtol, scenario, duration, cache, tuple(sweep)) for s in seeds]
+    tasks = [(s, reference, timing, gn_rtol, scenario, duration, cache, tuple(sweep), extra) for s in seeds]
     if workers > 1 and drives is None and len(seeds) > 1:
         # the seeds on the campaigns' pool (accelcal.evaluate.pool): each fit is single-threaded and
         # seeded, so the numbers are those of the loop below (tests/test_paper.py)
@@ -290,7 +303,7 @@ def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "inst
             pair = drives(s) if drives is not None else seed_drives(s, scenario=scenario, duration=duration,
                                                                      cache=cache)
             results.append(run_seed(s, reference=reference, timing=timing, gn_rtol=gn_rtol, drives=pair,
-                                    sweep=sweep))
+                                    sweep=sweep, extra=extra))
             _log_seed(results[-1][0], i + 1, len(seeds), t0, ts)
     for rec, rep in results:
         per_seed.append(rec)
@@ -298,7 +311,7 @@ def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "inst
             reports.append(rep)
     # an axis whose truth varies less than the noise scores nothing: such seeds stay out of the headline
     counted = [r for r in per_seed if not any(v.get("unexcited") for v in r["methods"].values())]
-    rows = {m: _method_summary(m, [r["methods"][m] for r in counted]) for m in METHODS}
+    rows = {m: _method_summary(m, [r["methods"][m] for r in counted]) for m in methods}
     rm = {m: rows[m]["rmse_per_seed"] for m in METHODS}
     lm_gn, lm_fir = win_rate(rm["lm"], rm["gn"]), win_rate(rm["lm"], rm["fir"])
     diff_gn = _paired(rm["lm"], rm["gn"])
@@ -313,16 +326,16 @@ def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "inst
                            "trial_passes_per_seed": [g["trial_passes"] for g in gn_rows],
                            "lm_wins_gn": vs["rate"], "lm_vs_gn": vs, "lm_minus_gn_rmse": _paired(rm["lm"], g_rmse)}
     text, claims = verdict(rows, lm_gn, lm_fir, diff_gn, len(counted), sweep_rows)
-    on = {m: summarize([r["online"][m]["rmse"] for r in counted]) for m in METHODS}
+    on = {m: summarize([r["online"][m]["rmse"] for r in counted]) for m in methods}
     on_fir = win_rate([r["online"]["lm"]["rmse"] for r in counted], [r["online"]["fir"]["rmse"] for r in counted])
     online = {"method": ONLINE, "rmse": on, "lm_vs_fir": on_fir,
-              "coverage_2sigma": {m: summarize([r["online"][m]["coverage_2sigma"] for r in counted]) for m in METHODS}}
+              "coverage_2sigma": {m: summarize([r["online"][m]["coverage_2sigma"] for r in counted]) for m in methods}}
     text += (f" With the {ONLINE} estimate of the new power-up's offset (the same models): LM {fmt(on['lm'])}, "
              f"GN {fmt(on['gn'])}, linear {fmt(on['linear'])}, fir {fmt(on['fir'])} (LM lower than fir on "
              f"{on_fir['wins']}/{on_fir['n']}).")
     first = reports[0]
     result = {
-        "rows": [rows[m] for m in METHODS], "seeds": list(seeds), "n_seeds": len(counted),
+        "rows": [rows[m] for m in methods], "seeds": list(seeds), "n_seeds": len(counted),
         "unexcited_seeds": [r["seed"] for r in per_seed if r not in counted],
         "lm_wins_gn": lm_gn["rate"], "lm_vs_gn": lm_gn, "lm_minus_gn_rmse": diff_gn,
         "lm_wins_fir": lm_fir["rate"], "lm_vs_fir": lm_fir,

@@ -1,1 +1,0 @@
-"""An example accelcal plugin: the ``huber`` trainer (:mod:`accelcal_median.trainer`)."""
