@@ -35,7 +35,7 @@ from accelcal.core import outputs, progress
 from accelcal.core.errors import BadInput
 
 COMMANDS = ("demo", "drive", "calibrate", "apply", "paper", "allan", "stress", "view",
-            "scenarios", "sensors", "sweeps", "ladder", "drives", "import")
+            "scenarios", "sensors", "sweeps", "ladder", "drives", "import", "export")
 
 
 class _Parser(argparse.ArgumentParser):
