@@ -28,6 +28,9 @@ import numpy as np
 from accelcal.core.errors import BadInput
 from accelcal.core.vocab import AXES
 
+from accelcal.calib.kinds import plugin_object
+from accelcal.calib.plugin import call
+
 FORMAT = "accelcal-calibration"
 FORMAT_VERSION = 1
 
@@ -177,15 +180,11 @@ def to_json(model) -> dict:
                        "Wild 1989 eq. 5.3), pseudo-inverse cut at 1e-10 of the largest eigenvalue "
                        "(accelcal.calib.uncertainty)"}
     elif kind == "plugin":
-        from accelcal.calib.kinds import plugin_object
-
         obj, entry = plugin_object(model)
         affine = getattr(obj, "affine", None)
         if not callable(affine) or model.spec.columns != [f"a_raw_{a}(k)" for a in AXES]:
             raise BadInput(f"{entry.describe()} has no linear form (an 'affine(params)' method on the three raw "
                            "axes) and the JSON cannot express its own code", field="--format")
-        from accelcal.calib.plugin import call
-
         C, d = call(entry, "affine", affine, model.params.copy())
         C = np.asarray(C, dtype=np.float64)
         d = np.asarray(d, dtype=np.float64) + np.asarray(model.info["plugin"]["shift"], dtype=np.float64)

@@ -36,6 +36,8 @@ from accelcal.calib import envelope, uncertainty
 from accelcal.calib.features import MinMax
 from accelcal.calib.linear import apply_linear
 from accelcal.calib.network import MLP
+from accelcal.calib.plugin import call, checked_output
+from accelcal.calib.registry import ENV, TRAINERS
 from accelcal.calib.protocol import check_columns, drive_name
 
 #: rows per forward pass of a network's prediction
@@ -263,8 +265,6 @@ class Plugin(Kind):
         return spec.matrix(drive)
 
     def predict(self, model, X: np.ndarray) -> np.ndarray:
-        from accelcal.calib.plugin import call, checked_output
-
         obj, entry = plugin_object(model)
         y = call(entry, "predict", obj.predict, model.params.copy(), np.array(X, dtype=np.float64))
         y = checked_output(y, len(X), len(model.axes), entry)
@@ -302,8 +302,6 @@ class Plugin(Kind):
         obj, entry = plugin_object(model, where)
         check = getattr(obj, "check", None)
         if callable(check):
-            from accelcal.calib.plugin import call
-
             call(entry, "check", check, model.params.copy(), model.spec.n_inputs, n)
         load_band(model, arrays, (n, 0), where)
 
@@ -311,8 +309,6 @@ class Plugin(Kind):
 def plugin_object(model, where: str | None = None):
     """(the plugin object, its registry entry) of a ``plugin`` model; BadInput naming the file when its
     target is not a known plugin (a file never makes accelcal import a module of its own choosing)."""
-    from accelcal.calib.registry import ENV, TRAINERS
-
     target = model.info["plugin"]["target"]
     entry = TRAINERS.by_target(target)
     if entry is None:

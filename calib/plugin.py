@@ -129,18 +129,38 @@ def call(entry, what: str, fn, *args):
         raise PluginError(entry, f"{what} raised {type(exc).__name__}: {text[0] if text else '(no message)'}") from None
 
 
-def as_trainer(obj, entry):
-    """The :class:`accelcal.calib.trainer.Trainer` of the plugin object ``obj`` (its entry ``entry``)."""
-    from accelcal.calib.trainer import Trainer   # torch: only when a plugin is trained
+@dataclass(frozen=True)
+class PluginTrainer:
+    """A plugin as ``calibrate`` sees a trainer (the fields of :class:`accelcal.calib.trainer.Trainer`); its
+    fit is :func:`accelcal.calib.plugin_model.fit_plugin`, which the fit stage calls for it (this module
+    imports no model: the model's kinds find a plugin through the registry, which imports this one)."""
 
-    if isinstance(obj, Trainer):
+    name: str
+    title: str
+    obj: object                   # the plugin's own object
+    entry: object                 # its accelcal.calib.registry.Entry
+    inputs: str                   # "raw" or "features"
+    options: type | None = None
+    shared_network: bool = False
+
+    def make_options(self, given):
+        """The options object for ``given`` overrides (BadInput naming the plugin when they do not fit)."""
+        if self.options is None:
+            if given:
+                raise PluginError(self.entry, "it takes no options")
+            return None
+        try:
+            return self.options(**dict(given or {}))
+        except (TypeError, ValueError) as exc:
+            raise PluginError(self.entry, f"options: {exc}") from None
+
+
+def as_trainer(obj, entry):
+    """The trainer of the plugin object ``obj`` (its entry ``entry``): ``obj`` itself when it is a full
+    :class:`accelcal.calib.trainer.Trainer` (it has ``fit``, ``make_options`` and ``shared_network``),
+    else a :class:`PluginTrainer`."""
+    if all(hasattr(obj, a) for a in ("fit", "make_options", "shared_network", "title")) and not callable(
+            getattr(obj, "predict", None)):
         return obj
     inputs = check_object(obj, entry)
-    options = getattr(obj, "options", None)
-
-    def fit(ctx, opts):
-        from accelcal.calib.plugin_model import fit_plugin
-
-        return fit_plugin(obj, entry, inputs, ctx, opts)
-
-    return Trainer(entry.name, obj.title, fit, options=options)
+    return PluginTrainer(entry.name, obj.title, obj, entry, inputs, options=getattr(obj, "options", None))

@@ -8,14 +8,16 @@ import numpy as np
 
 from accelcal.calib.features import resolve
 from accelcal.calib.model import CalibrationModel
-from accelcal.calib.plugin import FitData, call, checked_params
+from accelcal.calib.plugin import FitData, PluginTrainer, call, checked_params
 from accelcal.calib.trainer import FitContext
 
 #: the feature spec of a plugin reading the three raw axes (``inputs="raw"``): their current samples
 RAW_SPEC = "x:0;y:0;z:0"
 
 
-def fit_plugin(obj, entry, inputs: str, ctx: FitContext, options) -> CalibrationModel:
+def fit_plugin(trainer: PluginTrainer, ctx: FitContext, options) -> CalibrationModel:
+    """The plugin's model fitted on the call's rows (module docstring)."""
+    obj, entry, inputs = trainer.obj, trainer.entry, trainer.inputs
     if inputs == "raw":
         spec = resolve(RAW_SPEC, ctx.axes).to_dict() | {"name": "raw"}
         X, X_val = ctx.raw3(), (None if ctx.val_raw3 is None else ctx.val_raw3())

@@ -30,14 +30,16 @@ from __future__ import annotations
 import importlib
 import os
 import re
+from importlib.metadata import entry_points
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
 from accelcal.core.errors import BadInput, did_you_mean
 
-if TYPE_CHECKING:  # for annotations only: trainer.py imports torch
-    from accelcal.calib.trainer import Trainer
+from accelcal.calib.plugin import PluginError, as_trainer
+
+# "Trainer" in the annotations is accelcal.calib.trainer.Trainer (or a plugin's
+# accelcal.calib.plugin.PluginTrainer), not imported: trainer.py imports torch, and the model's
+# kinds import this module (a plugin model finds its plugin here)
 
 #: what ``--trainer`` can take as one name of a comma list
 _NAME = re.compile(r"[a-z][a-z0-9_-]*")
@@ -56,14 +58,13 @@ class Entry:
     def is_plugin(self) -> bool:
         return self.origin is not None
 
-    def load(self) -> Trainer:
+    def load(self) -> "Trainer":
         """Import the module and return its Trainer. An object that is missing or does not carry
         the entry's name and title is a programming error (the entry and the module disagree):
         RuntimeError naming both. A plugin's failures are BadInput naming the plugin
-        (:func:`accelcal.calib.plugin.as_trainer` wraps a plugin object)."""
+        (:func:`accelcal.calib.plugin.as_trainer` wraps a plugin object in a
+        :class:`accelcal.calib.plugin.PluginTrainer`)."""
         if self.is_plugin:
-            from accelcal.calib.plugin import as_trainer
-
             return as_trainer(self.load_object(), self)
         module, _, attr = self.target.partition(":")
         found = getattr(importlib.import_module(module), attr, None)
@@ -76,8 +77,6 @@ class Entry:
     def load_object(self):
         """A plugin's object as its module defines it (only its module is imported). BadInput naming the
         plugin when the module does not import, the attribute is missing or its ``name`` is not the entry's."""
-        from accelcal.calib.plugin import PluginError
-
         module, _, attr = self.target.partition(":")
         try:
             found = getattr(importlib.import_module(module), attr, _MISSING)
@@ -116,7 +115,7 @@ class Registry(Mapping):
         self._builtin = _by_name(entries)
         self._plugins = plugins
         self._all: dict[str, Entry] | None = None if plugins else dict(self._builtin)
-        self._loaded: dict[str, Trainer] = {}
+        self._loaded: dict = {}
         #: plugin entries left out, with why (a name taken or malformed), for ``--help``
         self.ignored: list[tuple[Entry, str]] = []
 
@@ -136,7 +135,7 @@ class Registry(Mapping):
         self._all[e.name] = e
         return True
 
-    def __getitem__(self, name: str) -> Trainer:
+    def __getitem__(self, name: str) -> "Trainer":
         if name not in self._loaded:
             self._loaded[name] = self._entries[name].load()
         return self._loaded[name]
@@ -211,8 +210,6 @@ def _adhoc(target: str, origin: str) -> Entry:
     """A plugin named by its target alone: its module is imported to read the object's name."""
     probe = Entry("?", None, target, origin)
     module, _, attr = target.partition(":")
-    from accelcal.calib.plugin import PluginError
-
     try:
         found = getattr(importlib.import_module(module), attr, _MISSING)
     except Exception as exc:
@@ -228,8 +225,6 @@ def _adhoc(target: str, origin: str) -> Entry:
 
 def _discover() -> list[Entry]:
     """The plugin entries: the installed entry points of :data:`GROUP` (by name), then :data:`ENV`'s."""
-    from importlib.metadata import entry_points
-
     out = []
     for ep in sorted(entry_points(group=GROUP), key=lambda ep: ep.name):
         dist = getattr(ep, "dist", None)

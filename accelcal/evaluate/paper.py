@@ -49,7 +49,7 @@ from accelcal.calib.gauss_newton import STANDARD_RULE, standard_rtol
 from accelcal.calib.plot_style import FLOOR, RAW, TRUTH, legend_beside, log_positive, rolling_rmse, window_samples
 from accelcal.calib.plots import _pyplot, _save, rmse_curve
 from accelcal.calib.online import rescore
-from accelcal.calib.registry import TRAINERS
+from accelcal.calib.registry import TRAINERS, parse_trainers
 from accelcal.evaluate.datasheet import drive_turn_on_sigma
 from accelcal.evaluate.oracle import oracle_floor
 from accelcal.evaluate.pool import WorkerPool
@@ -253,8 +253,6 @@ def _seed_task(task) -> tuple[dict, object]:
 
 def _methods(extra: Sequence[str]) -> tuple[str, ...]:
     """The table's rows: :data:`METHODS`, then the ``extra`` trainers (names of the registry) not among them."""
-    from accelcal.calib.registry import parse_trainers
-
     return (*METHODS, *(m for m in (parse_trainers(list(extra)) if extra else ()) if m not in METHODS))
 
 

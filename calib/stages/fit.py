@@ -12,6 +12,8 @@ import numpy as np
 from accelcal.calib import drive_offsets as _offsets
 from accelcal.calib import uncertainty
 from accelcal.calib.model import CalibrationModel
+from accelcal.calib.plugin import PluginTrainer
+from accelcal.calib.plugin_model import fit_plugin
 from accelcal.calib.protocol import RATE_RTOL
 from accelcal.calib.stages.prepare import Prepared
 from accelcal.calib.stop_reasons import STOP_REASONS
@@ -22,7 +24,9 @@ def fit(trainer: Trainer, prep: Prepared) -> tuple[CalibrationModel, float]:
     """The trainer's model, finished, and the trainer's own wall time (s)."""
     ctx = prep.ctx
     t0 = time.perf_counter()
-    model = trainer.fit(replace(ctx, trainer=trainer.name), prep.trainer_options[trainer.name])
+    ctx_t, opts = replace(ctx, trainer=trainer.name), prep.trainer_options[trainer.name]
+    # a plugin's fit is accelcal's wrapper around the plugin's own (accelcal.calib.plugin_model)
+    model = fit_plugin(trainer, ctx_t, opts) if isinstance(trainer, PluginTrainer) else trainer.fit(ctx_t, opts)
     seconds = time.perf_counter() - t0
     if model.stop_reason not in STOP_REASONS:
         raise RuntimeError(f"trainer {trainer.name!r} stopped for {model.stop_reason!r}, which is not in "
