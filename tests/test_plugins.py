@@ -119,10 +119,9 @@ def test_the_plugin_module_imports_no_torch(work):
 def test_a_plugin_by_its_target_without_an_entry_point(work):
     tmp, _, src = work
     target = "accelcal_median.trainer:TRAINER"
-    r = _run(tmp, [["calibrate", "d1.parquet", "--trainer", f"fir,{target}", "--json"],
-                   ["calibrate", "d1.parquet", "--trainer", target, "--save", "t.npz"]], src)
-    assert r[0]["rc"] == 0 and r[1]["rc"] == 0, r
-    assert [row["trainer"] for row in json.loads(r[0]["out"])["results"]][-1] == "huber"
+    r = _run(tmp, [["calibrate", "d1.parquet", "--trainer", f"{target},fir", "--save", "t.npz", "--json"]], src)
+    assert r[0]["rc"] == 0, r
+    assert list(dict.fromkeys(row["trainer"] for row in json.loads(r[0]["out"])["results"])) == ["huber", "fir"]
     # a model file never makes accelcal import a module on its own: the plugin must be known here
     r = _run(tmp, [["apply", "t.npz", "d2.parquet", "--out", "t.parquet"]], src)
     line = _one_line(r[0])
