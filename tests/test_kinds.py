@@ -109,7 +109,9 @@ def test_a_file_of_an_unknown_kind_is_refused(gain, drives, tmp_path, monkeypatc
     train, _ = drives
     path = calibrate([train], trainers="gain", axes="x").models["gain"].save(tmp_path / "gain.npz")
     monkeypatch.delitem(kinds.KINDS, "gain")
-    with pytest.raises(BadInput, match="'kind' is 'gain', expected one of \\('mlp', 'linear', 'none'\\)"):
+    from accelcal.calib.kinds import KINDS
+
+    with pytest.raises(BadInput, match=re.escape(f"'kind' is 'gain', expected one of {tuple(KINDS)}")):
         CalibrationModel.load(path)
 
 

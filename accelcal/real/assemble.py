@@ -219,7 +219,7 @@ def build(streams: dict[str, Stream], *, frame: str = "frd", can_latency=None, m
         findings[name] = fi
         for line in fi.lines(s.where):
             log(line)
-        per_stream[name] = {"source": s.where, "kind": s.kind, "samples": int(len(s.t)),
+        per_stream[name] = {"source": s.where, "alignment": s.alignment, "samples": int(len(s.t)),
                             "rate_hz": fi.time["rate_hz"], "findings": fi.to_dict(),
                             "findings_text": fi.lines(s.where)}
     wheel_name = "wheel_speed" if "wheel_speed" in clean else "speed"
@@ -237,7 +237,7 @@ def build(streams: dict[str, Stream], *, frame: str = "frd", can_latency=None, m
     for n, a in aligned.items():
         for g in a.gaps:
             line = (f"{a.stream.where}: a gap of {g['length_s']:.3f} s from t = {g['start_s']:.3f} "
-                    f"({'held: gnss_age shows it' if a.stream.kind == 'causal' else 'rows inside it dropped'})")
+                    f"({'held: gnss_age shows it' if a.stream.alignment == 'causal' else 'rows inside it dropped'})")
             log(line)
             per_stream[n].setdefault("gaps_text", []).append(line)
     keep, report = common_rows(aligned, len(rows))

@@ -25,7 +25,7 @@ import numpy as np
 
 from accelcal.core.errors import BadInput
 
-KINDS = ("smooth", "causal")
+ALIGNMENTS = ("smooth", "causal")
 #: a step longer than this many times the stream's median step is a gap nothing is interpolated across
 GAP_STEPS = 5.0
 #: the largest share of a stream's rows that may be non-finite and still be masked (reported), not refused
@@ -37,13 +37,13 @@ MIN_SAMPLES = 3
 @dataclass(frozen=True)
 class Stream:
     """One stream: ``t`` (s, one clock for every stream of a log) and ``values`` (n, k), one named
-    column per value column; ``kind`` says how it is aligned; ``source`` names it in messages."""
+    column per value column; ``alignment`` says how it is aligned; ``source`` names it in messages."""
 
     name: str
     t: np.ndarray
     values: np.ndarray
     columns: tuple[str, ...]
-    kind: str = "smooth"
+    alignment: str = "smooth"
     source: str = ""
     #: the time array's name in messages (a comma2k19 pose's is ``frame_times``)
     t_field: str = "t"
@@ -57,8 +57,9 @@ class Stream:
         finite or not strictly increasing; values of another length or shape than the columns say;
         fewer than :data:`MIN_SAMPLES` samples. Non-finite *values* are left to :func:`drop_nonfinite`."""
         w = self.where
-        if self.kind not in KINDS:
-            raise BadInput(f"stream kind {self.kind!r} is not one of {', '.join(KINDS)}", source=w, field="kind")
+        if self.alignment not in ALIGNMENTS:
+            raise BadInput(f"stream alignment {self.alignment!r} is not one of {', '.join(ALIGNMENTS)}", source=w,
+                           field="alignment")
         t, v = self.t, self.values
         if not (isinstance(t, np.ndarray) and np.issubdtype(t.dtype, np.number)) or t.ndim != 1:
             raise BadInput(f"{self.t_field} is not a 1-D numeric array (shape {getattr(t, 'shape', None)}, "
@@ -92,7 +93,7 @@ class Stream:
 
     def shifted(self, dt: float) -> "Stream":
         """The stream with every time ``dt`` earlier (a bus latency taken out)."""
-        return Stream(self.name, self.t - dt, self.values, self.columns, self.kind, self.source, self.t_field)
+        return Stream(self.name, self.t - dt, self.values, self.columns, self.alignment, self.source, self.t_field)
 
 
 def drop_nonfinite(s: Stream, max_fraction: float = MAX_NONFINITE_FRACTION) -> tuple[Stream, dict | None]:
@@ -108,7 +109,7 @@ def drop_nonfinite(s: Stream, max_fraction: float = MAX_NONFINITE_FRACTION) -> t
         raise BadInput(f"{n_bad} of its {len(bad)} samples have a non-finite value (first at sample {i}, t = "
                        f"{float(s.t[i]):.6g}): more than {100 * max_fraction:g} % is no stream to interpolate",
                        source=s.where, field="value")
-    out = Stream(s.name, s.t[~bad], s.values[~bad], s.columns, s.kind, s.source, s.t_field)
+    out = Stream(s.name, s.t[~bad], s.values[~bad], s.columns, s.alignment, s.source, s.t_field)
     return out, {"stream": s.name, "nonfinite_samples": n_bad, "first_t": float(s.t[i]),
                  "text": f"{s.where}: {n_bad} samples with a non-finite value masked (first at t = "
                          f"{float(s.t[i]):.3f} s); rows are interpolated across them only where the hole is "
@@ -146,7 +147,7 @@ def align(s: Stream, rows: np.ndarray, gap_steps: float = GAP_STEPS) -> Aligned:
     t, v = s.t, np.asarray(s.values, dtype=np.float64)
     thr = gap_steps * s.median_step
     gaps = tuple(stream_gaps(s, gap_steps))
-    if s.kind == "causal":
+    if s.alignment == "causal":
         j = np.searchsorted(t, rows, side="right") - 1          # t[j] <= row: never a later sample
         ok = (j >= 0) & (rows <= t[-1] + thr)
         jj = np.clip(j, 0, len(t) - 1)
