@@ -22,7 +22,12 @@ inside +/- 2 sigma). Kinematic truth (the dynamic one costs 30x more and adds su
 grade the filter must follow); mean over the weight seeds. Ratios are measured in the same run, on
 the same rows.
 
-    python benchmarks/online.py --json [--seeds 0,1,2] [--pairs highway:consumer:3:4:3,...]
+    python benchmarks/online.py --json [--seeds 0,1,2] [--pairs highway:consumer:3:4:3,...] [--set KEY=VALUE ...]
+
+``--set KEY=VALUE`` (repeatable, dotted sensor spec key, as ``accelcal drive --set``) changes the unit
+of every drive of every pair (e.g. ``--set vibration.profile=`` for both presets without their mount's
+vibration), validated on every pair's preset before anything runs (exit 2, one line naming the preset
+and key) and recorded in ``config.sensor_overrides``; the cached paths and truths are shared.
 """
 from __future__ import annotations
 
@@ -36,6 +41,8 @@ import numpy as np
 import torch
 
 from accelcal.calib.api import calibrate
+from accelcal.commands.sensors import sensor_overrides
+from accelcal.core.errors import BadInput
 from accelcal.core.cache import Cache
 from accelcal.evaluate.datasheet import drive_turn_on_sigma
 from accelcal.evaluate.oracle import oracle_floor
@@ -60,9 +67,9 @@ def _pairs(text: str | None):
     return tuple(out)
 
 
-def pair_rows(pair, seeds, cache) -> list[dict]:
+def pair_rows(pair, seeds, cache, overrides: dict | None = None) -> list[dict]:
     scenario, preset, s_tr, s_te, unit = pair
-    kw = dict(sensor=preset, truth="kinematic", unit_seed=unit, cache=cache)
+    kw = dict(sensor=preset, truth="kinematic", unit_seed=unit, cache=cache, sensor_overrides=overrides or None)
     train, test = generate_drive(scenario, seed=s_tr, **kw), generate_drive(scenario, seed=s_te, **kw)
     turn_on = drive_turn_on_sigma([train], "xyz")
     gravity = train.record.gravity
@@ -117,19 +124,28 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", default=None, help="SCENARIO:PRESET:TRAIN_SEED:TEST_SEED:UNIT_SEED,... (default: 8 pairs)")
     ap.add_argument("--seeds", default="0,1,2", help="calibrate's weight seeds, comma list (default 0,1,2)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="sensor spec override of every drive's unit, dotted TOML key (repeatable), e.g. "
+                         "vibration.profile= (no mount vibration); checked on every pair's preset")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     seeds = [int(s) for s in args.seeds.split(",")]
+    try:
+        overrides = sensor_overrides(args.set, dict.fromkeys(p[1] for p in _pairs(args.pairs)))
+    except BadInput as exc:     # the CLI's contract: exit 2, one line, nothing run
+        print(f"online: error: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     cache = Cache()
     rows = []
     for i, pair in enumerate(_pairs(args.pairs)):
-        print(f"online: pair {i + 1}: {pair}", file=sys.stderr)
-        rows += pair_rows(pair, seeds, cache)
+        print(f"online: pair {i + 1}: {pair}" + (f" with --set {overrides}" if overrides else ""), file=sys.stderr)
+        rows += pair_rows(pair, seeds, cache, overrides)
     out = {"pairs": len(_pairs(args.pairs)), "seeds": seeds, **summary(rows), "rows": rows,
            "config": {"truth": "kinematic", "features": "taps", "hidden": [3], "trainers": TRAINERS,
-                      "scored_against": "f_band", "prior": "datasheet turn-on repeatability"},
+                      "scored_against": "f_band", "prior": "datasheet turn-on repeatability",
+                      "sensor_overrides": overrides},
            "wall_s": time.perf_counter() - t0}
     print(json.dumps(out, indent=None if args.json else 1))
     return 0

@@ -2,6 +2,7 @@
 from pathlib import Path
 
 from accelcal.commands.calibrate import parse_hidden
+from accelcal.commands.sensors import describe_overrides, sensor_overrides
 from accelcal.core.vocab import REFERENCES, TIMINGS, TRUTH_MODES
 from accelcal.evaluate.demo_config import DemoConfig
 
@@ -25,6 +26,11 @@ def add_arguments(p):
                    help=f"comma list of training scenarios (default {','.join(d.train)}; see `accelcal scenarios`)")
     p.add_argument("--test", default=d.test, help=f"test scenario, none of --train (default {d.test})")
     p.add_argument("--sensor", default=d.sensor, help=f"sensor preset (default {d.sensor}; see `accelcal sensors`)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="sensor spec override of every drive's unit, dotted TOML key (repeatable; see `accelcal "
+                        "sensors --schema`), e.g. vibration.profile= (empty: no mount vibration) or "
+                        "vibration.profile=chassis-ecu; recorded in results.json (sensor_overrides) and the first "
+                        "line. The cached paths and truths are shared with the run without it")
     p.add_argument("--truth", default=d.truth, choices=TRUTH_MODES, help=f"truth mode (default {d.truth})")
     p.add_argument("--duration", type=float, default=d.duration,
                    help="length of every drive in s (default: each scenario's own)")
@@ -116,12 +122,14 @@ def run(args):
     # the demo's own folder (its documented contract: made if missing, its files rewritten each run)
     check_outputs([Output("--out", args.out, folder=True, parents=True)], force=args.force)
     _check_scenarios(args)
+    overrides = sensor_overrides(args.set, [args.sensor])
     cfg = DemoConfig(out=Path(args.out), train=tuple(s.strip() for s in args.train.split(",") if s.strip()),
                      test=args.test, sensor=args.sensor, truth=args.truth, duration=args.duration,
                      seed=args.seed, repeats=args.repeats, reference=args.reference, timing=args.timing,
                      axes=args.axes, trainers=args.trainers, features=args.features,
                      hidden=parse_hidden(args.hidden), online=args.online, workers=args.workers,
-                     first_order_epochs=first_order_epochs(args, DemoConfig().first_order_epochs))
+                     first_order_epochs=first_order_epochs(args, DemoConfig().first_order_epochs),
+                     sensor_overrides=overrides)
     demo = run_demo(cfg)
     # the demo's recording shows its test drive, which no model trained on: all of it is test
     save_drive_recording(demo.drive, demo.recording, models=demo.report.models,
@@ -137,7 +145,8 @@ def render(r):
     seeds = ", ".join(str(x["drive_seed"]) for x in r["repeats"])
     n_pairs = max((w["n"] for w in r["wins"].values()), default=0)
     lines = [f"demo: trained on {', '.join(r['train_scenarios'])}; tested on {r['test_scenario']} (unseen); "
-             f"{r['n_repeats']} repeats (seeds {seeds}), '{r['sensor']}' unit {r['seed']}, "
+             f"{r['n_repeats']} repeats (seeds {seeds}), '{r['sensor']}' unit {r['seed']}"
+             f"{' ' + describe_overrides(r['sensor_overrides']) if r.get('sensor_overrides') else ''}, "
              f"vs {r['results'][0].get('scored_against') if r['results'] else '-'}",
              "rmse/fp: test RMSE / the protocol's floor (1: all it allows), mean +/- 95 % CI over the repeats; "
              "cov: +/- 2 sigma coverage ('-': no band)",

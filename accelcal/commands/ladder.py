@@ -24,6 +24,11 @@ def add_arguments(p):
                    help="sensor presets to run the ladder on, comma-separated, or 'all' (every shipped preset with "
                         "a nonlinear term); default: the spec's sensor")
     p.add_argument("--seeds", type=int, default=None, metavar="N", help="seeds (units) per rung (default: the spec's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="sensor spec override of every rung of every preset, dotted TOML key (repeatable; see "
+                        "`accelcal sensors --schema`), e.g. vibration.profile=chassis-ecu; a key the ladder sets "
+                        "itself (its vary key, its [base]) is refused, as is a key or value some preset does not "
+                        "take. Recorded in ladder.json (sensor_overrides) and ladder.md's first lines")
     p.add_argument("--workers", type=int, default=2, metavar="K",
                    help="worker processes (default 2; the numbers do not depend on it)")
     p.add_argument("--force", action="store_true", help="overwrite the outputs of an earlier run in OUT")
@@ -32,6 +37,7 @@ def add_arguments(p):
 def run(args):
     from pathlib import Path
 
+    from accelcal.commands.sensors import parse_overrides, sensor_overrides
     from accelcal.core.cache import Cache
     from accelcal.core.errors import BadInput
     from accelcal.core.outputs import Output, check_outputs
@@ -41,6 +47,8 @@ def run(args):
         raise BadInput(f"must be >= 1, got {args.workers}", field="--workers")
     spec = ladder.load_ladder(args.spec, seeds=args.seeds)
     presets = ladder.resolve_presets(spec, args.presets)
+    ladder.check_collisions(spec, parse_overrides(args.set))   # the ladder's own keys named before any preset
+    spec = ladder.with_overrides(spec, sensor_overrides(args.set, presets), presets)
     out = Path(args.out)
     # OUT itself may be new (made inside a folder that exists); in an existing OUT an earlier run's
     # files are replaced only with --force

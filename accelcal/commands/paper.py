@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 
+from accelcal.commands.sensors import describe_overrides, sensor_overrides
 from accelcal.core.vocab import REFERENCES, TIMINGS
 
 HELP = "the paper's Table 1 (LM vs Newton vs gradient descent) over seeds, tested on independent drives"
@@ -37,6 +38,11 @@ def add_arguments(p):
     p.add_argument("--with", dest="extra", default=None, metavar="NAME[,NAME...]",
                    help="trainers beside the table's five, each a row of its own after them (e.g. a plugin: its "
                         "name, or 'package.module:attribute'; README \"Plugins\")")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="sensor spec override of every drive's `paper` unit, dotted TOML key (repeatable; see "
+                        "`accelcal sensors --schema`), e.g. --set vibration.enabled=true --set "
+                        "vibration.profile=windshield-phone (the preset's vibration is off: a key of a section that "
+                        "stays off is refused); recorded in the JSON (sensor_overrides) and the first line")
     p.add_argument("--timing", default="instant", choices=TIMINGS,
                    help="truth to train on and score against: instantaneous (default, the protocol of the "
                         "reproduced table) or band-limited (see `accelcal calibrate --help`)")
@@ -50,10 +56,12 @@ def run(args):
 
     check_outputs([Output("--plot", args.plot, (".png",))], force=args.force)
     seeds = parse_seeds(args.repeat, args.seeds, args.seed)
+    overrides = sensor_overrides(args.set, ["paper"])
     result, reports = table(seeds, reference=args.reference, timing=args.timing, gn_rtol=args.gn_rtol,
                             scenario=args.scenario, duration=args.duration, cache=Cache(),
                             keep_reports=bool(args.plot), workers=args.workers,
-                            extra=tuple(args.extra.split(",")) if args.extra else ())
+                            extra=tuple(args.extra.split(",")) if args.extra else (),
+                            sensor_overrides=overrides)
     if args.plot:
         plot_paper(reports, result, args.plot)
         result["plot"] = str(args.plot)
@@ -65,7 +73,9 @@ def render(r):
 
     p = r["protocol"]
     g = r["gn_rank_tolerance"]
-    lines = [f"paper Table 1 on synthetic '{p['scenario']}' drives, sensor 'paper', {r['n_seeds']} seed(s) "
+    world = describe_overrides(r.get("sensor_overrides") or {})
+    lines = [f"paper Table 1 on synthetic '{p['scenario']}' drives, sensor 'paper'{' ' + world if world else ''}, "
+             f"{r['n_seeds']} seed(s) "
              f"{r['seeds']}, reference {r['reference']}; {p['seeds']}",
              f"scored against {r['scored_against']} on the independent test drive; raw RMSE {fmt(r['raw_rmse'])}, "
              f"floors static {fmt(r['floor_static'])} / filtered {fmt(r['floor_filtered'])} / blind "

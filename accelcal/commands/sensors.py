@@ -40,6 +40,39 @@ def parse_overrides(items: list[str]) -> dict:
     return out
 
 
+def sensor_overrides(items: list[str], presets) -> dict:
+    """``--set KEY=VALUE ...`` of a command that simulates drives of one or several ``presets``: parsed
+    (:func:`parse_overrides`) and validated on every preset once, at the boundary, so a bad key or value is
+    one line (exit 2) naming the preset and the key before anything is simulated. A key of a section the
+    preset leaves off (``enabled = false``, and not turned on by the same ``--set``) is refused too: it would
+    change nothing, and a run under it would be mistaken for the world it names. ``{}`` without ``--set``."""
+    overrides = parse_overrides(items)
+    if not overrides:
+        return {}
+    from accelcal.sim.sensor.spec_file import load_spec   # numpy: not for `accelcal --help`
+
+    for preset in presets:
+        load_spec(preset)       # an unknown preset: its own message, not one about --set
+        try:
+            spec = load_spec(preset, overrides)
+        except BadInput as exc:
+            raise BadInput(f"preset {preset!r}: {exc}", field="--set") from None
+        sections = spec.to_dict()
+        for key in overrides:
+            sec, _, name = key.partition(".")
+            table = sections.get(sec)
+            if name and name != "enabled" and isinstance(table, dict) and table.get("enabled") is False:
+                raise BadInput(f"{key}={overrides[key]!r} would do nothing: [{sec}] is off in preset {preset!r} "
+                               f"(add --set {sec}.enabled=true)", field="--set")
+    return overrides
+
+
+def describe_overrides(overrides: dict) -> str:
+    """``--set k=v ...`` as a reader would type it (values as JSON: a string quoted, ``""`` for empty);
+    ``""`` without overrides. The line a command prints its setup on carries it, so a figure says its world."""
+    return " ".join(f"--set {k}={json.dumps(v)}" for k, v in overrides.items())
+
+
 def run(args):
     # numpy (via the spec module) stays out of `accelcal --help`: cli.py imports every command module
     from accelcal.sim.sensor import spec as sensor_spec

@@ -80,7 +80,8 @@ class DemoRun:
 
 def _drive(cfg: DemoConfig, scenario: str, seeds: dict, cache: Cache) -> Drive:
     return generate_drive(scenario, sensor=cfg.sensor, truth=cfg.truth, duration=cfg.duration,
-                          seed=seeds["drive_seed"], unit_seed=seeds["unit_seed"], cache=cache)
+                          seed=seeds["drive_seed"], unit_seed=seeds["unit_seed"], cache=cache,
+                          sensor_overrides=cfg.sensor_overrides or None)
 
 
 #: the trainers :attr:`DemoConfig.first_order_epochs` caps
@@ -208,14 +209,14 @@ def run_demo(cfg: DemoConfig) -> DemoRun:
     """Generate every repeat's drives, train and score every trainer, write every output but the recording."""
     cfg = cfg.validate()
     # features the part cannot feed (full+gyro without a gyro) are refused before any drive is simulated
-    check_features(cfg.sensor, cfg.features, cfg.axes)
+    check_features(cfg.sensor, cfg.features, cfg.axes, cfg.sensor_overrides or None)
     cfg.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     workers = cfg.workers if cfg.workers is not None else _auto_workers(cfg)
     cfg = replace(cfg, workers=workers)
     timings = {"drive_s": 0.0, "calibrate_s": 0.0, "workers": workers}
     # the datasheet's turn-on repeatability: what a user knows about the next power cycle's bias
-    turn_on = turn_on_sigma(cfg.sensor, cfg.axes)
+    turn_on = turn_on_sigma(cfg.sensor, cfg.axes, cfg.sensor_overrides or None)
     runs = (_run_pool if workers > 1 else _run_serial)(cfg, turn_on, timings)
     reports, labels, tests = [], [], []
     for r, (train, test, report) in enumerate(runs):
@@ -266,7 +267,7 @@ def finish_demo(run: DemoRun) -> dict:
     out = {**run.summary.to_dict(), "drive": str(run.drive_path), "plot": str(run.plot_path),
            "recording": str(run.recording), "model": str(run.model_path) if run.model_path else None,
            "train_scenarios": list(cfg.train), "test_scenario": cfg.test, "sensor": cfg.sensor,
-           "truth": cfg.truth, "seed": cfg.seed, "features": cfg.features,
+           "sensor_overrides": dict(cfg.sensor_overrides), "truth": cfg.truth, "seed": cfg.seed, "features": cfg.features,
            "hidden": list(cfg.hidden), "axes": cfg.axes, "reference": cfg.reference,
            "first_repeat": {"info": run.report.info, "features": run.report.feature_spec,
                             "table": run.report.table()},

@@ -19,7 +19,7 @@ Seeds are 2 apart because highway-env draws the same traffic for some neighbouri
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from accelcal.core.errors import BadInput
@@ -72,6 +72,10 @@ class DemoConfig:
     #: None: :data:`AUTO_WORKERS` when a drive has to be simulated, else 1 (a pool's start-up costs more than it
     #: saves on cached drives: 14 s against 13 s, `make demo` on a fresh clone)
     workers: int | None = None
+    #: sensor spec overrides (dotted TOML keys, ``demo --set``) applied to every drive's unit, validated by
+    #: the caller (accelcal.commands.sensors.sensor_overrides); {}: the preset as shipped. Only the sensor's
+    #: output depends on them: the cached reference paths and truths are shared with the run without
+    sensor_overrides: dict = field(default_factory=dict)
 
     def validate(self) -> "DemoConfig":
         if self.duration is not None and not (self.duration > 0):

@@ -83,6 +83,9 @@ class LadderSpec:
     temperature: dict = field(default_factory=dict)
     ratio_axis: str = "x"
     about: str = ""
+    #: sensor spec overrides of every rung of every preset (``ladder --set``, :func:`with_overrides`), on top
+    #: of ``base``; not a key of the spec file
+    sensor_overrides: dict = field(default_factory=dict)
 
     @property
     def temperature_input(self) -> bool:
@@ -220,7 +223,7 @@ def _check_names(spec: LadderSpec, bad) -> None:
 def rung_inputs(spec: LadderSpec, value: float):
     """(sensor overrides, TemperatureProfile or None) of one rung."""
 
-    over = dict(spec.base)
+    over = {**spec.base, **spec.sensor_overrides}
     prof = None
     if spec.temperature or spec.vary.startswith("drive."):
         t = {**{k: getattr(DEFAULT_TEMPERATURE, k) for k in _PROFILE}, **spec.temperature}
@@ -230,6 +233,35 @@ def rung_inputs(spec: LadderSpec, value: float):
     if not spec.vary.startswith("drive."):
         over[spec.vary] = value
     return over, prof
+
+
+def check_collisions(spec: LadderSpec, overrides: dict) -> None:
+    """A ``--set`` key the ladder sets itself (the climbed ``vary`` key on every rung, a ``[base]`` key of
+    its file) is refused, naming it: the rungs would overwrite it, or it would change the ladder's own part."""
+    for key in overrides:
+        if key == spec.vary:
+            raise BadInput(f"{key!r} is the key this ladder climbs (vary in {spec.source}): its rungs set it",
+                           field="--set")
+        if key in spec.base:
+            raise BadInput(f"{key!r} is set by this ladder's [base] ({spec.source}): change it there", field="--set")
+
+
+def with_overrides(spec: LadderSpec, overrides: dict, presets: tuple[str, ...]) -> LadderSpec:
+    """``spec`` with ``overrides`` on every rung (:func:`check_collisions` first), every rung of every preset
+    checked with them before anything is simulated; BadInput names the preset, the rung and the key."""
+    check_collisions(spec, overrides)
+    if not overrides:
+        return spec
+    out = replace(spec, sensor_overrides=dict(overrides))
+    for p in presets:
+        for v in out.rungs:
+            try:
+                part = spec_file.load_spec(p, rung_inputs(out, v)[0])
+                check_part(resolve(out.features, tuple(out.axes)), has_gyro=part.gyro.enabled,
+                           part=f"the {p} preset (rung {v:g})", field=None)
+            except BadInput as exc:
+                raise BadInput(f"preset {p!r}, rung {v:g}: {exc}", field="--set") from None
+    return out
 
 
 # -- the nonlinear room -------------------------------------------------------------------------
@@ -422,7 +454,8 @@ def summarize(spec: LadderSpec, cells: list[dict], presets: tuple[str, ...] | No
     ``sensor`` is the spec's part) and the cells."""
     presets = tuple(presets or dict.fromkeys(c.get("sensor", spec.sensor) for c in cells))
     by = {p: summarize_preset(spec, p, [c for c in cells if c.get("sensor", spec.sensor) == p]) for p in presets}
-    return {"ladder": spec.name, "spec": spec.to_dict(), "presets": list(presets), "by_preset": by, "cells": cells}
+    return {"ladder": spec.name, "spec": spec.to_dict(), "sensor_overrides": dict(spec.sensor_overrides),
+            "presets": list(presets), "by_preset": by, "cells": cells}
 
 
 def plot_ladder(result: dict, path) -> None:

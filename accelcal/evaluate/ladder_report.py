@@ -52,7 +52,9 @@ def report_markdown(result: dict) -> str:
     sp = result["spec"]
     axis = sp["ratio_axis"]
     lines = [f"# Ladder: {result['ladder']}", "", sp.get("about") or "", "",
-             f"Presets {', '.join(f'`{p}`' for p in result['presets'])} with {sp['base'] or 'no overrides'}; "
+             f"Presets {', '.join(f'`{p}`' for p in result['presets'])} with {sp['base'] or 'no overrides'}"
+             + (f" and --set {sp['sensor_overrides']} on every rung" if sp.get("sensor_overrides") else "")
+             + "; "
              f"climbing `{sp['vary']}`. Per seed (unit) {', '.join(sp['train'])} train (one power-up each, "
              f"per-drive offsets), {sp['test']} tests (a new power-up), {sp['truth']} truth, features "
              f"`{sp['features']}`, LM with {sp['hidden']} hidden units against fir, axes {sp['axes']}; "

@@ -79,9 +79,11 @@ PER_METHOD = ("rmse", "iterations", "trial_passes", "reduction_pct", "seconds", 
 
 
 def seed_drives(seed: int, *, scenario: str = PAPER_SCENARIO, sensor: str = "paper",
-                duration: float | None = None, cache=None) -> tuple:
-    """(training drive, test drive) of seed ``seed``: one unit, two independent drives (module docstring)."""
-    kw = {"sensor": sensor, "duration": duration, "cache": cache, "unit_seed": seed}
+                duration: float | None = None, cache=None, sensor_overrides: dict | None = None) -> tuple:
+    """(training drive, test drive) of seed ``seed``: one unit, two independent drives (module docstring);
+    ``sensor_overrides`` (dotted spec keys, ``paper --set``) change the unit of both, not their paths or truths."""
+    kw = {"sensor": sensor, "duration": duration, "cache": cache, "unit_seed": seed,
+          "sensor_overrides": sensor_overrides or None}
     return (generate_drive(scenario, seed=seed, **kw),
             generate_drive(scenario, seed=seed + TEST_SEED_OFFSET, **kw))
 
@@ -246,8 +248,8 @@ def _it(row: dict) -> str:
 
 def _seed_task(task) -> tuple[dict, object]:
     """One seed in a pool worker (module-level: the pool pickles it by name)."""
-    s, reference, timing, gn_rtol, scenario, duration, cache, sweep, extra = task
-    pair = seed_drives(s, scenario=scenario, duration=duration, cache=cache)
+    s, reference, timing, gn_rtol, scenario, duration, cache, sweep, extra, overrides = task
+    pair = seed_drives(s, scenario=scenario, duration=duration, cache=cache, sensor_overrides=overrides)
     return run_seed(s, reference=reference, timing=timing, gn_rtol=gn_rtol, drives=pair, sweep=sweep, extra=extra)
 
 
@@ -267,12 +269,16 @@ def _log_seed(rec: dict, done: int, total: int, t0: float, ts: float | None) -> 
 def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "instant", gn_rtol: float | None = None,
           scenario: str = PAPER_SCENARIO, duration: float | None = None, cache=None,
           drives: Callable[[int], tuple] | None = None, sweep: Sequence[float] = GN_RTOL_SWEEP,
-          keep_reports: bool = False, workers: int = 1, extra: Sequence[str] = ()) -> tuple[dict, list]:
+          keep_reports: bool = False, workers: int = 1, extra: Sequence[str] = (),
+          sensor_overrides: dict | None = None) -> tuple[dict, list]:
     """The table over ``seeds``: (its JSON result, the per-seed CalibrationReports when ``keep_reports``,
     else the first seed's only). ``drives(seed) -> (train, test)`` replaces :func:`seed_drives`.
     ``workers`` > 1: the seeds (their drives and fits) on that many processes, the same numbers.
     ``extra``: trainers beside the five (e.g. a plugin, :mod:`accelcal.calib.plugin`): rows of their own
-    after them, in no claim of the verdict."""
+    after them, in no claim of the verdict. ``sensor_overrides``: dotted sensor spec keys applied to every
+    drive's unit (validated by the caller, :func:`accelcal.commands.sensors.sensor_overrides`), recorded in
+    the result."""
+    overrides = dict(sensor_overrides or {})
     methods = _methods(extra)
     extra = methods[len(METHODS):]
     seeds = parse_seeds(seeds=list(seeds))
@@ -281,7 +287,7 @@ def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "inst
         raise BadInput(f"workers {workers!r} must be an integer >= 1", field="--workers")
     t0 = time.perf_counter()
     per_seed, reports = [], []
-    tasks = [(s, reference, timing, gn_rtol, scenario, duration, cache, tuple(sweep), extra) for s in seeds]
+    tasks = [(s, reference, timing, gn_rtol, scenario, duration, cache, tuple(sweep), extra, overrides) for s in seeds]
     if workers > 1 and drives is None and len(seeds) > 1:
         # the seeds on the campaigns' pool (accelcal.evaluate.pool): each fit is single-threaded and
         # seeded, so the numbers are those of the loop below (tests/test_paper.py)
@@ -299,7 +305,7 @@ def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "inst
         for i, s in enumerate(seeds):
             ts = time.perf_counter()
             pair = drives(s) if drives is not None else seed_drives(s, scenario=scenario, duration=duration,
-                                                                     cache=cache)
+                                                                     cache=cache, sensor_overrides=overrides)
             results.append(run_seed(s, reference=reference, timing=timing, gn_rtol=gn_rtol, drives=pair,
                                     sweep=sweep, extra=extra))
             _log_seed(results[-1][0], i + 1, len(seeds), t0, ts)
@@ -346,7 +352,8 @@ def table(seeds: Sequence[int], *, reference: str = "truth", timing: str = "inst
         "gn_rtol_sweep": sweep_rows,
         "stop_rule": {**STOP_RULE, "goal": None, "validation": "chronological last 15 % of the training drive, "
                       "best-validation weights restored"},
-        "protocol": {"scenario": scenario, "sensor": "paper", "duration_s": float(first.test["t"][-1] - first.test["t"][0]),
+        "sensor_overrides": overrides,
+        "protocol": {"scenario": scenario, "sensor": "paper", "sensor_overrides": overrides, "duration_s": float(first.test["t"][-1] - first.test["t"][0]),
                      "seeds": f"seed s: train drive seed=s, test drive seed=s+{TEST_SEED_OFFSET}, unit_seed=s, "
                               "initial weights seed=s", "test": "all rows of the independent test drive"},
         "scored_against": first.info["scored_against"], "truth_note": first.info["truth_note"],
