@@ -19,9 +19,11 @@ from accelcal.core.cache import Cache
 from accelcal.core.errors import BadInput
 
 ROOT = Path(__file__).resolve().parents[1]
-NO_VIB = {"vibration.profile": ""}                     # the consumer preset without its mount's vibration
+#: the phone mount's measured vibration alone (the preset's own flat band and engine orders, which come on
+#: with the section, at zero): the "real car" world of issue 36 item 5
 REAL_VIB = {"vibration.enabled": True, "vibration.profile": "windshield-phone",
             "vibration.random_g2_hz": [0.0, 0.0, 0.0], "vibration.order_amp_mg": [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]}
+SETS = [x for k, v in REAL_VIB.items() for x in ("--set", f"{k}={json.dumps(v)}")]
 RAW = [f"a_raw_{a}" for a in "xyz"]
 
 
@@ -43,20 +45,24 @@ def cache_dir(tmp_path_factory):
 # -- the boundary ---------------------------------------------------------------------------------
 def test_overrides_parsed_and_checked_on_every_preset():
     assert sensor_overrides([], ["consumer"]) == {}
-    assert sensor_overrides(["vibration.profile="], ["consumer", "automotive"]) == NO_VIB
+    assert sensor_overrides(SETS[1::2], ["consumer", "automotive", "paper"]) == REAL_VIB
     with pytest.raises(BadInput, match=r"preset 'automotive'.*key 'vibration.profil'"):
         sensor_overrides(["vibration.profil=x"], ["automotive"])
     with pytest.raises(BadInput, match=r"preset 'consumer'.*unknown vibration profile 'nope'"):
         sensor_overrides(["vibration.profile=nope"], ["consumer"])
-    # a key of a section one preset leaves off changes nothing there: refused, naming that preset
-    with pytest.raises(BadInput, match=r"vibration.profile=.*would do nothing.*preset 'adxl355'.*vibration.enabled=true"):
-        sensor_overrides(["vibration.profile=chassis-ecu"], ["consumer", "adxl355"])
+    # a key of a section a preset leaves off changes nothing there: refused, naming that preset
+    with pytest.raises(BadInput, match=r"vibration.profile=.*would do nothing.*preset 'consumer'.*vibration.enabled=true"):
+        sensor_overrides(["vibration.profile=chassis-ecu"], ["consumer"])
+    with pytest.raises(BadInput, match=r"gyro.density_mdps=.*would do nothing.*preset 'adxl355'.*gyro.enabled=true"):
+        sensor_overrides(["gyro.density_mdps=[1, 1, 1]"], ["consumer", "adxl355"])    # consumer has a gyro
     assert sensor_overrides(["vibration.enabled=true", "vibration.profile=chassis-ecu"], ["adxl355"])
-    assert describe_overrides(NO_VIB) == '--set vibration.profile=""'
+    assert describe_overrides({"vibration.profile": "", "noise.density_ug": [1, 2]}) == \
+        '--set vibration.profile="" --set noise.density_ug=[1, 2]'
 
 
 @pytest.mark.parametrize("argv, key", [
     (["demo", "--set", "vibration.profil=x"], "vibration.profil"),
+    (["demo", "--set", "vibration.profile="], "vibration.profile"),                   # off in 'consumer'
     (["demo", "--set", "noise.density_ug=loud"], "noise.density_ug"),
     (["paper", "--set", "vibration.profile=windshield-phone"], "vibration.profile"),   # off in 'paper'
     (["paper", "--set", "nonsense"], "nonsense"),
@@ -101,7 +107,7 @@ def test_demo_command_hands_the_overrides_on(capsys, tmp_path, monkeypatch):
         raise BadInput("stop here", field="--test")
 
     monkeypatch.setattr(demo, "run_demo", fake)
-    for extra, want in (([], {}), (["--set", "vibration.profile="], NO_VIB)):
+    for extra, want in (([], {}), (SETS, REAL_VIB)):
         rc, _, _ = _cli(capsys, "demo", "--out", str(tmp_path / "d"), *extra)
         assert rc == 2 and seen[-1].sensor_overrides == want
 
@@ -116,15 +122,15 @@ def test_online_benchmark_hands_the_overrides_on(capsys):
 
     g = ns["pair_rows"].__globals__
     g["generate_drive"] = fake
-    for extra, want in (([], None), (["--set", "vibration.profile="], NO_VIB)):
+    for extra, want in (([], None), (SETS, REAL_VIB)):
         with pytest.raises(KeyboardInterrupt):
             ns["main"](["--pairs", "brake:consumer:0:1:0", "--seeds", "0", *extra])
         assert got[-1] == want
     capsys.readouterr()
     assert ns["main"](["--pairs", "brake:consumer:0:1:0,brake:adxl355:0:1:0",
-                       "--set", "vibration.profile=chassis-ecu"]) == 2
+                       "--set", "gyro.density_mdps=[1, 1, 1]"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "adxl355" in err[0] and "vibration.profile" in err[0]
+    assert len(err) == 1 and "adxl355" in err[0] and "gyro.density_mdps" in err[0]
 
 
 # -- what it changes, and what it does not ----------------------------------------------------------
@@ -142,7 +148,7 @@ def test_demo_drives_under_set_own_world_shared_truth(cache_dir, monkeypatch):
     plain = _drive(cfg, "brake", seeds, Cache())
     entries = _entries(cache_dir)
     assert entries and {e.split("/")[0] for e in entries} <= {"reference", "truth"}   # no sensor output cached
-    world = replace(cfg, sensor_overrides=dict(NO_VIB))
+    world = replace(cfg, sensor_overrides=dict(REAL_VIB))
     c1, c2 = Cache(), Cache()
     a, b = _drive(world, "brake", seeds, c1), _drive(world, "brake", seeds, c2)
     assert c1.misses == c2.misses == 0 and c1.hits > 0 and c2.hits > 0 and _entries(cache_dir) == entries
@@ -151,7 +157,7 @@ def test_demo_drives_under_set_own_world_shared_truth(cache_dir, monkeypatch):
         assert np.array_equal(a[col], b[col])
     for col in ("f_true_x", "f_true_z", "f_band_x", "a_kin_x", "v"):
         assert np.array_equal(plain[col], a[col])       # the truth is the run's without --set
-    assert a.meta["sensor"]["spec"]["vibration"]["profile"] == ""
+    assert a.meta["sensor"]["spec"]["vibration"]["profile"] == "windshield-phone"
     today = generate_drive("brake", sensor=cfg.sensor, truth=cfg.truth, duration=cfg.duration,
                            seed=seeds["drive_seed"], unit_seed=seeds["unit_seed"], cache=Cache())
     for col in RAW + ["a_enc", "temp"]:
@@ -186,8 +192,7 @@ def test_paper_pool_task_carries_the_overrides(cache_dir):
 def test_paper_records_its_world(capsys, cache_dir, monkeypatch):
     monkeypatch.setenv("ACCELCAL_CACHE", str(cache_dir))
     base = ["paper", "--seeds", "0", "--duration", "20", "--workers", "1"]
-    sets = [x for k, v in REAL_VIB.items() for x in ("--set", f"{k}={json.dumps(v)}")]
-    rc, out, _ = _cli(capsys, *base, *sets, "--json")
+    rc, out, _ = _cli(capsys, *base, *SETS, "--json")
     assert rc == 0
     world = json.loads(out)
     assert world["sensor_overrides"] == REAL_VIB and world["protocol"]["sensor_overrides"] == REAL_VIB
@@ -195,8 +200,10 @@ def test_paper_records_its_world(capsys, cache_dir, monkeypatch):
     plain = json.loads(out)
     assert plain["sensor_overrides"] == {}
     assert world["raw_rmse"]["mean"] != plain["raw_rmse"]["mean"]
-    rc, out, _ = _cli(capsys, *base, *sets)
-    assert rc == 0 and 'vibration.profile="windshield-phone"' in out.splitlines()[0]
+    from accelcal.commands.paper import render
+
+    assert 'vibration.profile="windshield-phone"' in render(world).splitlines()[0]
+    assert "--set" not in render(plain).splitlines()[0]
 
 
 @pytest.mark.slow
@@ -209,13 +216,13 @@ def test_demo_cli_end_to_end(capsys, tmp_path, cache_dir, monkeypatch):
     args = ["demo", "--repeats", "1", "--train", "slalom", "--test", "brake", "--duration", "8", "--truth",
             "kinematic", "--trainers", "fir,linear", "--online", "none", "--workers", "1"]
     runs = {}
-    for name, extra in (("plain", []), ("set1", ["--set", "vibration.profile="]), ("set2", ["--set", "vibration.profile="])):
+    for name, extra in (("plain", []), ("set1", SETS), ("set2", SETS)):
         rc, out, _ = _cli(capsys, *args, *extra, "--out", str(tmp_path / name))
         assert rc == 0
         runs[name] = (out.splitlines()[0], pq.read_table(tmp_path / name / "drive.parquet").to_pandas(),
                       json.loads((tmp_path / name / "results.json").read_text()))
-    assert '--set vibration.profile=""' in runs["set1"][0] and "--set" not in runs["plain"][0]
-    assert runs["set1"][2]["sensor_overrides"] == NO_VIB and runs["plain"][2]["sensor_overrides"] == {}
+    assert '--set vibration.profile="windshield-phone"' in runs["set1"][0] and "--set" not in runs["plain"][0]
+    assert runs["set1"][2]["sensor_overrides"] == REAL_VIB and runs["plain"][2]["sensor_overrides"] == {}
     for col in RAW:
         assert not np.array_equal(runs["plain"][1][col], runs["set1"][1][col])
         assert np.array_equal(runs["set1"][1][col], runs["set2"][1][col])
@@ -228,12 +235,12 @@ def test_ladder_end_to_end(capsys, tmp_path, cache_dir, monkeypatch):
                     'rungs = [0.0, 1.0]\ntrain = ["slalom"]\ntest = "brake"\nseeds = 2\nhidden = 2\n'
                     'duration = 8.0\naxes = "x"\n')
     got = {}
-    for name, extra in (("plain", []), ("set", ["--set", "vibration.profile="])):
+    for name, extra in (("plain", []), ("set", SETS)):
         rc, out, err = _cli(capsys, "ladder", str(spec), "--out", str(tmp_path / name), "--workers", "1", *extra)
         assert rc == 0, err
         got[name] = (json.loads((tmp_path / name / "ladder.json").read_text()),
                      (tmp_path / name / "ladder.md").read_text())
-    assert got["set"][0]["sensor_overrides"] == NO_VIB and got["plain"][0]["sensor_overrides"] == {}
-    assert "--set {'vibration.profile': ''}" in got["set"][1] and "--set" not in got["plain"][1]
+    assert got["set"][0]["sensor_overrides"] == REAL_VIB and got["plain"][0]["sensor_overrides"] == {}
+    assert "--set {'vibration.enabled': True, 'vibration.profile': 'windshield-phone'" in got["set"][1] and "--set" not in got["plain"][1]
     lm = {k: [a["lm"] for c in v[0]["cells"] for a in c["axes"]] for k, v in got.items()}
     assert lm["plain"] != lm["set"]
