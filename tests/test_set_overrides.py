@@ -148,10 +148,13 @@ def test_demo_drives_under_set_own_world_shared_truth(cache_dir, monkeypatch):
     plain = _drive(cfg, "brake", seeds, Cache())
     entries = _entries(cache_dir)
     assert entries and {e.split("/")[0] for e in entries} <= {"reference", "truth"}   # no sensor output cached
+    c0 = Cache()
+    _drive(cfg, "brake", seeds, c0)             # what a warm run without --set reads: its path and truth
     world = replace(cfg, sensor_overrides=dict(REAL_VIB))
     c1, c2 = Cache(), Cache()
     a, b = _drive(world, "brake", seeds, c1), _drive(world, "brake", seeds, c2)
-    assert c1.misses == c2.misses == 0 and c1.hits > 0 and c2.hits > 0 and _entries(cache_dir) == entries
+    assert c0.hits >= 2 and c0.misses == 0
+    assert (c1.hits, c1.misses) == (c2.hits, c2.misses) == (c0.hits, 0) and _entries(cache_dir) == entries
     for col in RAW:
         assert not np.array_equal(plain[col], a[col])
         assert np.array_equal(a[col], b[col])
