@@ -19,10 +19,9 @@ from accelcal.core.cache import Cache
 from accelcal.core.errors import BadInput
 
 ROOT = Path(__file__).resolve().parents[1]
-#: the phone mount's measured vibration alone (the preset's own flat band and engine orders, which come on
-#: with the section, at zero): the "real car" world of issue 36 item 5
-REAL_VIB = {"vibration.enabled": True, "vibration.profile": "windshield-phone",
-            "vibration.random_g2_hz": [0.0, 0.0, 0.0], "vibration.order_amp_mg": [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]}
+#: the phone mount's measured vibration (the profile stands in for the preset's flat band and engine orders):
+#: the "real car" world of issue 36 item 5
+REAL_VIB = {"vibration.enabled": True, "vibration.profile": "windshield-phone"}
 SETS = [x for k, v in REAL_VIB.items() for x in ("--set", f"{k}={json.dumps(v)}")]
 RAW = [f"a_raw_{a}" for a in "xyz"]
 
