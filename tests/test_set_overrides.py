@@ -183,7 +183,7 @@ def test_paper_pool_task_carries_the_overrides(cache_dir):
     from accelcal.evaluate import paper
 
     def task(over):
-        return (0, "truth", "instant", None, paper.PAPER_SCENARIO, 20.0, Cache(cache_dir), (), over)
+        return (0, "truth", "instant", None, paper.PAPER_SCENARIO, 20.0, Cache(cache_dir), (), (), over)
 
     world, plain = paper._seed_task(task(REAL_VIB))[0], paper._seed_task(task({}))[0]
     ref = paper.run_seed(0, drives=paper.seed_drives(0, duration=20.0, cache=Cache(cache_dir),
