@@ -284,7 +284,14 @@ def _derived(src: dict) -> dict:
             "defaults_worse": _listed(src["defaults"]["lm_below_raw"]["lm_worse_rows"]),
             "defaults_worse_fixable": _listed(src["defaults"]["lm_below_raw_where_linear_is"]["lm_worse_rows"]),
             "defaults_wide": _listed(src["defaults"]["sigma_over_rmse_above_2"]["wide_rows"]),
-            "real_cal_table": _real_cal_table(src["real"]), "real_twin_table": _real_twin_table(src["real"])}
+            "real_cal_table": _real_cal_table(src["real"]), "real_twin_table": _real_twin_table(src["real"]),
+            "ladder_temp_vib_table": _ladder_table(src["ladder_temp_vib"]),
+            "ladder_temp_vib_crossover": _crossover(src["ladder_temp_vib"])}
+
+
+#: the world of a real car's vibration: the windshield-phone profile (fitted on the comma2k19 minute) on
+#: every simulated drive's sensor, whatever its preset
+REAL_CAR = ["--set", "vibration.enabled=true", "--set", "vibration.profile=windshield-phone"]
 
 
 def measure(log=print) -> dict:
@@ -310,7 +317,13 @@ def measure(log=print) -> dict:
                                         "--json", "--quiet"]),
                  ("cold_start", [py, str(ROOT / "benchmarks" / "cold_start.py"), "--json"]),
                  ("defaults", [py, str(ROOT / "benchmarks" / "defaults.py"), "--json", "--cache",
-                               str(Path(tmp) / "defaults-drives")])]
+                               str(Path(tmp) / "defaults-drives")]),
+                 # the same under a real car's vibration (issue 36: the profile fitted on the real minute)
+                 ("paper_vib", cli + ["paper", "--json", "--quiet", *REAL_CAR]),
+                 ("demo_vib", cli + ["demo", "--out", str(Path(tmp) / "demo-vib"), "--json", "--quiet", *REAL_CAR]),
+                 ("online_vib", [py, str(ROOT / "benchmarks" / "online.py"), "--json", *REAL_CAR]),
+                 ("ladder_temp_vib", cli + ["ladder", "temperature-ladder", "--out", str(Path(tmp) / "ladder-temp-vib"),
+                                            "--json", "--quiet", *REAL_CAR])]
         for name, cmd in steps:
             log(f"results: {name} ...")
             src[name] = _run_json(cmd, env)
