@@ -112,10 +112,9 @@ class Kind:
         """Validate what a file gave ``model`` for this kind and set the arrays it needs (BadInput)."""
 
 
-class Network(Kind):
-    name = "mlp"
-    is_network = True
-    has_envelope = True
+class _Features(Kind):
+    """A map on the call's feature matrix (the network's, a plugin's): its inputs are the feature spec's."""
+
     reads_features = True
 
     def input_names(self, model) -> list[str]:
@@ -128,6 +127,12 @@ class Network(Kind):
         spec = model.spec
         check_columns(drive, spec.required_columns(drive), where=drive_name(drive, 0))
         return spec.matrix(drive)
+
+
+class Network(_Features):
+    name = "mlp"
+    is_network = True
+    has_envelope = True
 
     def predict(self, model, X: np.ndarray) -> np.ndarray:
         net = MLP(tuple(model.sizes), skip=model.skip, clamp=model.clamp)
@@ -242,7 +247,7 @@ class Identity(Kind):
         return X
 
 
-class Plugin(Kind):
+class Plugin(_Features):
     """A plugin trainer's map (:mod:`accelcal.calib.plugin`): the plugin's ``predict(params, X)`` on its
     inputs (the three raw axes or the call's features, physical units) plus ``info["plugin"]["shift"]``,
     the constant the per-drive offsets move. Its band is the residual scatter alone: accelcal knows no
@@ -251,18 +256,6 @@ class Plugin(Kind):
     a known plugin (:meth:`accelcal.calib.registry.Registry.by_target`)."""
 
     name = "plugin"
-    reads_features = True
-
-    def input_names(self, model) -> list[str]:
-        return model.spec.columns
-
-    def raw_input(self, axis: str) -> str:
-        return f"a_raw_{axis}(k)"
-
-    def inputs(self, model, drive) -> np.ndarray:
-        spec = model.spec
-        check_columns(drive, spec.required_columns(drive), where=drive_name(drive, 0))
-        return spec.matrix(drive)
 
     def predict(self, model, X: np.ndarray) -> np.ndarray:
         obj, entry = plugin_object(model)
